@@ -1,0 +1,364 @@
+//! The `pipeline` command line (clap derive). Exit codes: 0 ok, 1 a stage failed,
+//! 2 usage or config error.
+
+use crate::config::Config;
+use crate::stages::{self, Action, RunOptions};
+use clap::{Parser, Subcommand};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+pub const EXIT_OK: i32 = 0;
+pub const EXIT_FAILED: i32 = 1;
+pub const EXIT_USAGE: i32 = 2;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pipeline",
+    version,
+    about = "propel: wheelchair propulsion biomechanics, from recordings to reports",
+    long_about = "propel runs staged, cached analyses of wheelchair propulsion recordings.\n\n\
+        Every subject in pipeline.toml goes through the stages in order (ingest, preprocess, ...).\n\
+        A stage re-runs only when one of its input files, its config section or its code version\n\
+        changed; `pipeline status` says which. Outputs go to derived/<subject>/ as Parquet with\n\
+        units, frame, rate and provenance in the file metadata."
+)]
+pub struct Cli {
+    /// The project config file; paths in it are relative to its folder.
+    #[arg(long, short = 'c', global = true, default_value = "pipeline.toml")]
+    pub config: PathBuf,
+    /// Print nothing but errors.
+    #[arg(long, short = 'q', global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run every stale stage for the chosen subjects (all by default), subjects in parallel.
+    Run {
+        /// Only this subject (repeatable).
+        #[arg(long = "subject", short = 's')]
+        subjects: Vec<String>,
+        /// Only this stage and the stale stages upstream of it (repeatable).
+        #[arg(long = "stage")]
+        stages: Vec<String>,
+        /// Re-run the selected stages even if fresh.
+        #[arg(long)]
+        force: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long, short = 'j')]
+        jobs: Option<usize>,
+    },
+    /// Per subject and stage: fresh, stale (and why), failed, or never run.
+    Status {
+        #[arg(long = "subject", short = 's')]
+        subjects: Vec<String>,
+    },
+    /// Show what the readers see in a recording (or a derived Parquet file).
+    Inspect {
+        file: PathBuf,
+        /// Source axes: auto (what the file says, else ISB), isb, z_up.
+        #[arg(long, default_value = "auto")]
+        axes: String,
+        /// SmartWheel rate in Hz.
+        #[arg(long, default_value_t = 240.0)]
+        smartwheel_rate_hz: f64,
+    },
+    /// Remove derived outputs (all subjects, or the chosen ones).
+    Clean {
+        #[arg(long = "subject", short = 's')]
+        subjects: Vec<String>,
+    },
+    /// Generate the sample dataset (raw/ and pipeline.toml) into a folder.
+    Synth {
+        /// Target folder (raw/ and pipeline.toml are written there).
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
+        /// RNG seed (recorded in the files).
+        #[arg(long, default_value_t = 20261214)]
+        seed: u64,
+        /// Number of subjects.
+        #[arg(long, default_value_t = 2)]
+        subjects: usize,
+        /// Trial length in s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// Benchmarks: `ingest` (long-trial scale, memory) or `noop` (cached run time).
+    Bench {
+        #[arg(value_parser = ["ingest", "noop"])]
+        what: String,
+        /// ingest: trial length in minutes.
+        #[arg(long, default_value_t = 60.0)]
+        minutes: f64,
+        /// ingest: marker rate in Hz.
+        #[arg(long, default_value_t = 240.0)]
+        rate_hz: f64,
+        /// ingest: number of markers.
+        #[arg(long, default_value_t = 60)]
+        markers: usize,
+        /// ingest: work folder.
+        #[arg(long, default_value = "target/bench-ingest")]
+        dir: PathBuf,
+        /// noop: number of timed runs.
+        #[arg(long, default_value_t = 10)]
+        repeats: usize,
+    },
+}
+
+fn load_config(path: &std::path::Path) -> Result<Config, String> {
+    Config::load(path).map_err(|e| e.to_string())
+}
+
+fn pick_subjects<'a>(cfg: &'a Config, ids: &[String]) -> Result<Vec<&'a crate::config::Subject>, String> {
+    if ids.is_empty() {
+        return Ok(cfg.subjects.iter().collect());
+    }
+    ids.iter()
+        .map(|id| {
+            cfg.subject(id).ok_or_else(|| {
+                let known: Vec<&str> = cfg.subjects.iter().map(|s| s.id.as_str()).collect();
+                format!("no subject {id:?} in {} (known: {})", cfg.path.display(), known.join(", "))
+            })
+        })
+        .collect()
+}
+
+/// Entry point; returns the exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_USAGE } else { EXIT_OK };
+            e.print().ok();
+            return code;
+        }
+    };
+    run_cli(cli)
+}
+
+pub fn run_cli(cli: Cli) -> i32 {
+    let code = dispatch(cli);
+    if std::env::var_os("PROPEL_REPORT_PEAK_RSS").is_some()
+        && let Some(kb) = crate::bench::peak_rss_kb()
+    {
+        eprintln!("peak_rss_kb={kb}");
+    }
+    code
+}
+
+fn dispatch(cli: Cli) -> i32 {
+    let quiet = cli.quiet;
+    match cli.command {
+        Command::Synth { out, seed, subjects, seconds } => {
+            let opts = crate::synth::SampleOptions { seed, subjects, duration_s: seconds, ..crate::synth::SampleOptions::shipped() };
+            match crate::synth::write_sample(&out, &opts) {
+                Ok(()) => {
+                    if !quiet {
+                        println!("wrote {subjects} subjects ({seconds} s trials, seed {seed}) to {}", out.display());
+                    }
+                    EXIT_OK
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    EXIT_FAILED
+                }
+            }
+        }
+        Command::Bench { what, minutes, rate_hz, markers, dir, repeats } => {
+            let r = if what == "ingest" {
+                crate::bench::bench_ingest(&dir, minutes, rate_hz, markers)
+            } else {
+                crate::bench::bench_noop(&cli.config, repeats)
+            };
+            match r {
+                Ok(text) => {
+                    println!("{text}");
+                    EXIT_OK
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    EXIT_FAILED
+                }
+            }
+        }
+        Command::Run { subjects, stages, force, jobs } => {
+            let cfg = match load_config(&cli.config) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let known = stages::stage_names();
+            if let Some(bad) = stages.iter().find(|s| !known.contains(&s.as_str())) {
+                eprintln!("error: unknown stage {bad:?} (stages: {})", known.join(", "));
+                return EXIT_USAGE;
+            }
+            let subs = match pick_subjects(&cfg, &subjects) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(jobs.unwrap_or(0)).build() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: cannot start worker threads: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let opts = RunOptions { stages, force };
+            run_subjects(&cfg, &subs, &opts, quiet, &pool)
+        }
+        Command::Status { subjects } => {
+            let cfg = match load_config(&cli.config) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let subs = match pick_subjects(&cfg, &subjects) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let rows: Vec<(String, Vec<(&'static str, stages::Freshness)>)> =
+                subs.par_iter().map(|s| (s.id.clone(), stages::status_subject(&cfg, s))).collect();
+            let mut any_failed = false;
+            for (id, st) in rows {
+                println!("{id}");
+                for (stage, f) in st {
+                    any_failed |= matches!(f, stages::Freshness::Failed(_));
+                    println!("  {stage:<12} {}", f.describe());
+                }
+            }
+            if any_failed { EXIT_FAILED } else { EXIT_OK }
+        }
+        Command::Inspect { file, axes, smartwheel_rate_hz } => {
+            let axes = match axes.as_str() {
+                "auto" => None,
+                "isb" => Some(crate::series::AxisMap::IDENTITY),
+                "z_up" => crate::series::AxisMap::from_forward_up((0, 1.0), (2, 1.0)),
+                other => {
+                    eprintln!("error: --axes {other:?}: expected auto, isb or z_up");
+                    return EXIT_USAGE;
+                }
+            };
+            let opts = crate::readers::ReadOptions { axes, smartwheel_rate_hz: Some(smartwheel_rate_hz) };
+            match crate::inspect::inspect_path(&file, &opts) {
+                Ok(text) => {
+                    print!("{text}");
+                    EXIT_OK
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    EXIT_FAILED
+                }
+            }
+        }
+        Command::Clean { subjects } => {
+            let cfg = match load_config(&cli.config) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let subs = match pick_subjects(&cfg, &subjects) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            for s in subs {
+                let d = cfg.derived_dir().join(&s.id);
+                if d.exists() {
+                    if let Err(e) = std::fs::remove_dir_all(&d) {
+                        eprintln!("error: cannot remove {}: {e}", d.display());
+                        return EXIT_FAILED;
+                    }
+                    if !quiet {
+                        println!("removed {}", d.display());
+                    }
+                }
+            }
+            EXIT_OK
+        }
+    }
+}
+
+fn run_subjects(
+    cfg: &Config,
+    subs: &[&crate::config::Subject],
+    opts: &RunOptions,
+    quiet: bool,
+    pool: &rayon::ThreadPool,
+) -> i32 {
+    let show_bars = !quiet && std::io::stdout().is_terminal();
+    let multi = MultiProgress::with_draw_target(if show_bars {
+        ProgressDrawTarget::stdout()
+    } else {
+        ProgressDrawTarget::hidden()
+    });
+    let n_stages = stages::stage_names().len() as u64;
+    let style = ProgressStyle::with_template("{prefix:>8} [{bar:20}] {pos}/{len} {msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    let results: Vec<(String, Vec<stages::StageOutcome>)> = pool.install(|| {
+        subs.par_iter()
+            .map(|s| {
+                let bar = multi.add(ProgressBar::new(n_stages));
+                bar.set_style(style.clone());
+                bar.set_prefix(s.id.clone());
+                let on_stage = |name: &str| {
+                    bar.set_message(name.to_string());
+                    bar.inc(1);
+                };
+                let out = stages::run_subject(cfg, s, opts, &on_stage);
+                bar.finish_and_clear();
+                (s.id.clone(), out)
+            })
+            .collect()
+    });
+    let mut failed = 0;
+    let mut ran = 0;
+    for (id, outcomes) in &results {
+        for o in outcomes {
+            match &o.action {
+                Action::Skipped => {}
+                Action::Ran(summary) => {
+                    ran += 1;
+                    if !quiet {
+                        println!("{id:<8} {:<12} done: {summary}", o.stage);
+                    }
+                }
+                Action::Failed(e) => {
+                    failed += 1;
+                    eprintln!("{id:<8} {:<12} FAILED: {e}", o.stage);
+                }
+                Action::BlockedBy(up) => {
+                    if !quiet {
+                        eprintln!("{id:<8} {:<12} not run: upstream {up} failed", o.stage);
+                    }
+                }
+            }
+        }
+    }
+    if !quiet {
+        if ran == 0 && failed == 0 {
+            println!("everything is fresh ({} subjects)", results.len());
+        } else {
+            println!("{ran} stages run, {failed} failed, {} subjects", results.len());
+        }
+    }
+    if failed > 0 { EXIT_FAILED } else { EXIT_OK }
+}

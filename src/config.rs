@@ -1,0 +1,392 @@
+//! `pipeline.toml`: one section per stage, `[[subject]]` entries with their trials.
+//! Unknown keys are rejected; errors name the key and the line. Paths are relative
+//! to the config file's folder.
+//!
+//! ```toml
+//! [project]
+//! name = "propel sample"
+//!
+//! [ingest]
+//! smartwheel_rate_hz = 240.0
+//!
+//! [preprocess]
+//! max_gap_s = 0.1
+//! marker_cutoff_hz = 6.0
+//!
+//! [[subject]]
+//! id = "S01"
+//! sex = "male"
+//! height_m = 1.71
+//! mass_kg = 57.6
+//! handle_distance_m = 0.375
+//!
+//!   [[subject.trial]]
+//!   name = "propulsion1"
+//!   kind = "propulsion"
+//!   interface = "lever"
+//!   markers = "raw/S01/propulsion1.c3d"
+//!   forces = "raw/S01/propulsion1_lever.csv"
+//!   sync_event = "sync"
+//! ```
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A config error; `Display` names the file, the line and the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: line {line}: `{key}`: {message}")]
+    Invalid { path: String, line: usize, key: String, message: String },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default)]
+    pub project: ProjectConfig,
+    #[serde(default)]
+    pub ingest: IngestConfig,
+    #[serde(default)]
+    pub preprocess: PreprocessConfig,
+    #[serde(default, rename = "subject")]
+    pub subjects: Vec<Subject>,
+    /// Folder of the config file; paths resolve against it. Not read from the file.
+    #[serde(skip)]
+    pub root: PathBuf,
+    /// The config file itself.
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProjectConfig {
+    pub name: String,
+    /// Stage outputs (Parquet, manifests), relative to the config file.
+    pub derived_dir: PathBuf,
+    /// Reports, relative to the config file.
+    pub reports_dir: PathBuf,
+}
+
+impl Default for ProjectConfig {
+    fn default() -> Self {
+        ProjectConfig { name: "propel".into(), derived_dir: "derived".into(), reports_dir: "reports".into() }
+    }
+}
+
+/// Source axes of a marker file. `auto` uses what the file says (C3D POINT:X_SCREEN/Y_SCREEN)
+/// and otherwise assumes the file is already ISB (Y up, X forward).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Axes {
+    #[default]
+    Auto,
+    /// X forward, Y up, Z right (no rotation).
+    Isb,
+    /// X forward, Y left, Z up (common in Vicon labs).
+    ZUp,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct IngestConfig {
+    /// Default source axes of marker files (a trial's `axes` overrides it).
+    pub axes: Axes,
+    /// SmartWheel sample rate in Hz (the files do not state it).
+    pub smartwheel_rate_hz: f64,
+}
+
+impl Default for IngestConfig {
+    fn default() -> Self {
+        IngestConfig { axes: Axes::Auto, smartwheel_rate_hz: 240.0 }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GapFillMethod {
+    Cubic,
+    Linear,
+    None,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CutoffMethod {
+    /// Cutoffs from this section.
+    Fixed,
+    /// Winter's residual analysis per channel, within [residual_fc_min_hz, residual_fc_max_hz].
+    Residual,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PreprocessConfig {
+    /// Longest gap filled by interpolation, in s; longer gaps stay NaN.
+    pub max_gap_s: f64,
+    pub gap_fill: GapFillMethod,
+    /// Butterworth order of one pass (even); applied forward and backward (zero lag).
+    pub filter_order: usize,
+    /// Cutoff method; `fixed` uses the `*_cutoff_hz` keys below.
+    pub cutoff_method: CutoffMethod,
+    /// -3 dB cutoff of the zero-lag filter for markers, in Hz (0 = no filter).
+    pub marker_cutoff_hz: f64,
+    /// Cutoff for forces and moments, in Hz (0 = no filter).
+    pub force_cutoff_hz: f64,
+    /// Cutoff for angles (lever, wheel), in Hz (0 = no filter).
+    pub angle_cutoff_hz: f64,
+    pub residual_fc_min_hz: f64,
+    pub residual_fc_max_hz: f64,
+    /// Common output rate in Hz; 0 = the marker rate of each trial.
+    pub resample_hz: f64,
+}
+
+impl Default for PreprocessConfig {
+    fn default() -> Self {
+        PreprocessConfig {
+            max_gap_s: 0.1,
+            gap_fill: GapFillMethod::Cubic,
+            filter_order: 2,
+            cutoff_method: CutoffMethod::Fixed,
+            marker_cutoff_hz: 6.0,
+            force_cutoff_hz: 10.0,
+            angle_cutoff_hz: 10.0,
+            residual_fc_min_hz: 1.0,
+            residual_fc_max_hz: 20.0,
+            resample_hz: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Sex {
+    Male,
+    Female,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Subject {
+    pub id: String,
+    pub sex: Sex,
+    pub height_m: f64,
+    pub mass_kg: f64,
+    /// Axle-to-handle distance (lever length at the grip), m.
+    pub handle_distance_m: f64,
+    #[serde(default)]
+    pub age_y: Option<f64>,
+    #[serde(default, rename = "trial")]
+    pub trials: Vec<Trial>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialKind {
+    Static,
+    Propulsion,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Interface {
+    Lever,
+    Handrim,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Side {
+    Left,
+    Right,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Trial {
+    /// Unique within the subject; names the derived files.
+    pub name: String,
+    pub kind: TrialKind,
+    pub interface: Interface,
+    /// Marker file (.c3d, .trc, Motive .csv), relative to the config file.
+    #[serde(default)]
+    pub markers: Option<PathBuf>,
+    /// Force file (lever-force CSV, SmartWheel CSV), relative to the config file.
+    #[serde(default)]
+    pub forces: Option<PathBuf>,
+    /// Side of the force file (SmartWheel: which wheel; lever: which lever).
+    #[serde(default)]
+    pub force_side: Option<Side>,
+    /// Marker time = force time + sync_offset_s.
+    #[serde(default)]
+    pub sync_offset_s: Option<f64>,
+    /// Name of an event present in both the marker and the force file; aligns them.
+    #[serde(default)]
+    pub sync_event: Option<String>,
+    /// Source axes of the marker file (overrides `[ingest] axes`).
+    #[serde(default)]
+    pub axes: Option<Axes>,
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+        let root = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let root = if root.as_os_str().is_empty() { PathBuf::from(".") } else { root };
+        Config::from_str_at(&text, path, &root)
+    }
+
+    /// Parses config text as if it came from `path` with paths relative to `root`.
+    pub fn from_str_at(text: &str, path: &Path, root: &Path) -> Result<Config, ConfigError> {
+        let p = path.display().to_string();
+        let mut cfg: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { path: p.clone(), message: e.to_string() })?;
+        cfg.root = root.to_path_buf();
+        cfg.path = path.to_path_buf();
+        cfg.validate(text)?;
+        Ok(cfg)
+    }
+
+    /// Absolute (or root-relative) form of a path from the config.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() { p.to_path_buf() } else { self.root.join(p) }
+    }
+
+    pub fn derived_dir(&self) -> PathBuf {
+        self.resolve(&self.project.derived_dir)
+    }
+
+    pub fn reports_dir(&self) -> PathBuf {
+        self.resolve(&self.project.reports_dir)
+    }
+
+    pub fn subject(&self, id: &str) -> Option<&Subject> {
+        self.subjects.iter().find(|s| s.id == id)
+    }
+
+    fn validate(&self, text: &str) -> Result<(), ConfigError> {
+        let err = |key: String, needle: &str, message: String| ConfigError::Invalid {
+            path: self.path.display().to_string(),
+            line: line_of(text, needle),
+            key,
+            message,
+        };
+        let mut ids = std::collections::BTreeSet::new();
+        for (i, s) in self.subjects.iter().enumerate() {
+            let k = |f: &str| format!("subject[{i}].{f}");
+            let id_needle = format!("\"{}\"", s.id);
+            if s.id.is_empty() || !s.id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                return Err(err(k("id"), &id_needle, "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
+            }
+            if !ids.insert(s.id.clone()) {
+                return Err(err(k("id"), &id_needle, format!("subject id {:?} appears twice", s.id)));
+            }
+            for (name, v, lo, hi) in [
+                ("height_m", s.height_m, 0.5, 2.5),
+                ("mass_kg", s.mass_kg, 10.0, 300.0),
+                ("handle_distance_m", s.handle_distance_m, 0.05, 1.5),
+            ] {
+                if !(v >= lo && v <= hi) {
+                    return Err(err(k(name), name, format!("{v} is outside the plausible range {lo}..{hi} (SI units)")));
+                }
+            }
+            let mut names = std::collections::BTreeSet::new();
+            for (j, t) in s.trials.iter().enumerate() {
+                let tk = |f: &str| format!("subject[{i}].trial[{j}].{f}");
+                let tn = format!("\"{}\"", t.name);
+                if t.name.is_empty() || !t.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                    return Err(err(tk("name"), &tn, "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
+                }
+                if !names.insert(t.name.clone()) {
+                    return Err(err(tk("name"), &tn, format!("trial {:?} appears twice in subject {}", t.name, s.id)));
+                }
+                if t.markers.is_none() && t.forces.is_none() {
+                    return Err(err(tk("markers"), &tn, "a trial needs a marker file, a force file or both".into()));
+                }
+                if t.sync_offset_s.is_some() && t.sync_event.is_some() {
+                    return Err(err(tk("sync_event"), "sync_event", "give sync_offset_s or sync_event, not both".into()));
+                }
+            }
+        }
+        let pp = &self.preprocess;
+        if pp.filter_order == 0 || pp.filter_order % 2 != 0 {
+            return Err(err("preprocess.filter_order".into(), "filter_order", "must be even and >= 2".into()));
+        }
+        for (name, v) in [
+            ("max_gap_s", pp.max_gap_s),
+            ("marker_cutoff_hz", pp.marker_cutoff_hz),
+            ("force_cutoff_hz", pp.force_cutoff_hz),
+            ("angle_cutoff_hz", pp.angle_cutoff_hz),
+            ("resample_hz", pp.resample_hz),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(err(format!("preprocess.{name}"), name, format!("{v} must be >= 0")));
+            }
+        }
+        if !(self.ingest.smartwheel_rate_hz > 0.0) {
+            return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// 1-based line of the first occurrence of `needle` in `text` (0 if absent).
+fn line_of(text: &str, needle: &str) -> usize {
+    text.find(needle).map(|pos| text[..pos].matches('\n').count() + 1).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = r#"
+[preprocess]
+marker_cutoff_hz = 8.0
+
+[[subject]]
+id = "S01"
+sex = "male"
+height_m = 1.71
+mass_kg = 57.6
+handle_distance_m = 0.375
+
+  [[subject.trial]]
+  name = "p1"
+  kind = "propulsion"
+  interface = "lever"
+  markers = "raw/S01/p1.c3d"
+"#;
+
+    fn parse(t: &str) -> Result<Config, ConfigError> {
+        Config::from_str_at(t, Path::new("cfg/pipeline.toml"), Path::new("cfg"))
+    }
+
+    #[test]
+    fn parses_and_resolves_paths() {
+        let c = parse(OK).unwrap();
+        assert_eq!(c.preprocess.marker_cutoff_hz, 8.0);
+        assert_eq!(c.preprocess.max_gap_s, 0.1);
+        let t = &c.subjects[0].trials[0];
+        assert_eq!(c.resolve(t.markers.as_ref().unwrap()), Path::new("cfg/raw/S01/p1.c3d"));
+    }
+
+    #[test]
+    fn unknown_key_names_key_and_line() {
+        let bad = OK.replace("marker_cutoff_hz = 8.0", "marker_cutof_hz = 8.0");
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("marker_cutof_hz") && e.contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn implausible_value_names_key_and_line() {
+        let bad = OK.replace("height_m = 1.71", "height_m = 171");
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("subject[0].height_m") && e.contains("line 8"), "{e}");
+    }
+}

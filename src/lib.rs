@@ -1,0 +1,14 @@
+//! propel: a staged, cached pipeline for wheelchair propulsion biomechanics.
+//! See ARCHITECTURE.md for the layout and data flow.
+
+pub mod atomic;
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod inspect;
+pub mod parquet_io;
+pub mod readers;
+pub mod series;
+pub mod signal;
+pub mod stages;
+pub mod synth;

@@ -1,0 +1,115 @@
+//! `ingest`: reads each trial's recordings (markers, forces) into derived Parquet,
+//! in SI units and the ISB frame, with what the reader did in the provenance.
+//!
+//! Outputs per trial, in derived/<subject>/ingest/:
+//! `<trial>.markers.parquet` (marker stream), `<trial>.analog.parquet` (C3D analog
+//! channels, when present), `<trial>.forces.parquet` (lever sensor or SmartWheel
+//! stream), and `<trial>.facts.json` (what the readers saw, for reports).
+
+use super::{Outputs, Plan, Stage, StageCtx, StageError};
+use crate::config::{Axes, Config, Trial};
+use crate::readers::{self, ReadOptions};
+use crate::series::{AxisMap, Recording};
+use serde_json::json;
+use std::path::PathBuf;
+
+pub struct Ingest;
+
+pub const NAME: &str = "ingest";
+
+/// Source-axis override from the config (None = what the file says).
+pub fn axis_map(cfg: &Config, trial: &Trial) -> Option<AxisMap> {
+    match trial.axes.unwrap_or(cfg.ingest.axes) {
+        Axes::Auto => None,
+        Axes::Isb => Some(AxisMap::IDENTITY),
+        Axes::ZUp => AxisMap::from_forward_up((0, 1.0), (2, 1.0)),
+    }
+}
+
+pub fn markers_path(ctx: &StageCtx, trial: &str) -> PathBuf {
+    ctx.out_path(NAME, &format!("{trial}.markers.parquet"))
+}
+pub fn forces_path(ctx: &StageCtx, trial: &str) -> PathBuf {
+    ctx.out_path(NAME, &format!("{trial}.forces.parquet"))
+}
+
+fn facts_json(rec: &Recording) -> serde_json::Value {
+    json!({
+        "format": rec.format,
+        "facts": rec.facts.iter().map(|(k, v)| json!([k, v])).collect::<Vec<_>>(),
+        "streams": rec.streams.iter().map(|s| json!({
+            "name": s.name, "rate_hz": s.rate_hz, "samples": s.len, "channels": s.channels.len(),
+            "events": s.events.len(),
+        })).collect::<Vec<_>>(),
+    })
+}
+
+impl Stage for Ingest {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn upstream(&self) -> &'static [&'static str] {
+        &[]
+    }
+    fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
+        let mut inputs = Vec::new();
+        let mut trials = Vec::new();
+        for t in &ctx.subject.trials {
+            inputs.extend(t.markers.iter().map(|p| ctx.cfg.resolve(p)));
+            inputs.extend(t.forces.iter().map(|p| ctx.cfg.resolve(p)));
+            trials.push(json!({
+                "name": t.name, "markers": t.markers, "forces": t.forces,
+                "force_side": t.force_side, "axes": t.axes,
+            }));
+        }
+        Ok(Plan { inputs, config: json!({ "ingest": ctx.cfg.ingest, "trials": trials }) })
+    }
+    fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
+        let cfg = ctx.cfg;
+        let mut n_files = 0;
+        for t in &ctx.subject.trials {
+            let opts = ReadOptions { axes: axis_map(cfg, t), smartwheel_rate_hz: Some(cfg.ingest.smartwheel_rate_hz) };
+            let mut facts = serde_json::Map::new();
+            if let Some(m) = &t.markers {
+                let path = cfg.resolve(m);
+                let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
+                let mut markers = rec
+                    .stream("markers")
+                    .cloned()
+                    .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
+                markers.meta.insert("trial".into(), t.name.clone());
+                markers.meta.insert("subject".into(), ctx.subject.id.clone());
+                out.write_timeseries(markers_path(ctx, &t.name), &markers)?;
+                if let Some(a) = rec.stream("analog").filter(|a| !a.channels.is_empty()) {
+                    out.write_timeseries(ctx.out_path(NAME, &format!("{}.analog.parquet", t.name)), a)?;
+                }
+                facts.insert("markers".into(), facts_json(&rec));
+                n_files += 1;
+            }
+            if let Some(f) = &t.forces {
+                let path = cfg.resolve(f);
+                let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
+                let mut forces = rec
+                    .streams
+                    .iter()
+                    .find(|s| s.name == "lever" || s.name == "kinetics")
+                    .cloned()
+                    .ok_or_else(|| StageError::new(format!("{}: no force data in this file", path.display())))?;
+                if let Some(side) = t.force_side {
+                    forces.meta.insert("side".into(), format!("{side:?}").to_lowercase());
+                }
+                forces.meta.insert("trial".into(), t.name.clone());
+                forces.meta.insert("subject".into(), ctx.subject.id.clone());
+                out.write_timeseries(forces_path(ctx, &t.name), &forces)?;
+                facts.insert("forces".into(), facts_json(&rec));
+                n_files += 1;
+            }
+            let text = serde_json::to_vec_pretty(&facts).map_err(|e| StageError::new(e.to_string()))?;
+            out.write_bytes(ctx.out_path(NAME, &format!("{}.facts.json", t.name)), &text)?;
+        }
+        Ok(format!("{} trials, {n_files} files read", ctx.subject.trials.len()))
+    }
+}

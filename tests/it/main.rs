@@ -1,0 +1,14 @@
+//! The one integration-test binary (each test binary links polars, so there is one).
+//! A counting global allocator lets the mutation test bound readers' memory.
+
+mod alloc_count;
+mod conformance;
+mod kill_resume;
+mod mutation;
+mod pipeline_cli;
+mod pyarrow_readback;
+mod real_data;
+mod util;
+
+#[global_allocator]
+static ALLOC: alloc_count::Counting = alloc_count::Counting;
