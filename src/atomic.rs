@@ -42,10 +42,7 @@ pub fn write_bytes(target: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// Writes `target` atomically through a callback that receives the temporary path.
-pub fn write_with<E>(
-    target: &Path,
-    f: impl FnOnce(&Path) -> Result<(), E>,
-) -> Result<(), AtomicError<E>> {
+pub fn write_with<E>(target: &Path, f: impl FnOnce(&Path) -> Result<(), E>) -> Result<(), AtomicError<E>> {
     if let Some(dir) = target.parent() {
         std::fs::create_dir_all(dir).map_err(AtomicError::Io)?;
     }

@@ -154,7 +154,12 @@ fn dispatch(cli: Cli) -> i32 {
     let quiet = cli.quiet;
     match cli.command {
         Command::Synth { out, seed, subjects, seconds } => {
-            let opts = crate::synth::SampleOptions { seed, subjects, duration_s: seconds, ..crate::synth::SampleOptions::shipped() };
+            let opts = crate::synth::SampleOptions {
+                seed,
+                subjects,
+                duration_s: seconds,
+                ..crate::synth::SampleOptions::shipped()
+            };
             match crate::synth::write_sample(&out, &opts) {
                 Ok(()) => {
                     if !quiet {

@@ -293,7 +293,11 @@ impl Config {
                 ("handle_distance_m", s.handle_distance_m, 0.05, 1.5),
             ] {
                 if !(v >= lo && v <= hi) {
-                    return Err(err(k(name), name, format!("{v} is outside the plausible range {lo}..{hi} (SI units)")));
+                    return Err(err(
+                        k(name),
+                        name,
+                        format!("{v} is outside the plausible range {lo}..{hi} (SI units)"),
+                    ));
                 }
             }
             let mut names = std::collections::BTreeSet::new();
@@ -310,12 +314,16 @@ impl Config {
                     return Err(err(tk("markers"), &tn, "a trial needs a marker file, a force file or both".into()));
                 }
                 if t.sync_offset_s.is_some() && t.sync_event.is_some() {
-                    return Err(err(tk("sync_event"), "sync_event", "give sync_offset_s or sync_event, not both".into()));
+                    return Err(err(
+                        tk("sync_event"),
+                        "sync_event",
+                        "give sync_offset_s or sync_event, not both".into(),
+                    ));
                 }
             }
         }
         let pp = &self.preprocess;
-        if pp.filter_order == 0 || pp.filter_order % 2 != 0 {
+        if pp.filter_order == 0 || !pp.filter_order.is_multiple_of(2) {
             return Err(err("preprocess.filter_order".into(), "filter_order", "must be even and >= 2".into()));
         }
         for (name, v) in [
@@ -329,7 +337,7 @@ impl Config {
                 return Err(err(format!("preprocess.{name}"), name, format!("{v} must be >= 0")));
             }
         }
-        if !(self.ingest.smartwheel_rate_hz > 0.0) {
+        if self.ingest.smartwheel_rate_hz.is_nan() || self.ingest.smartwheel_rate_hz <= 0.0 {
             return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));
         }
         Ok(())

@@ -51,8 +51,15 @@ fn describe_stream(s: &mut String, ts: &TimeSeries) {
         let _ = writeln!(s, "  did: {p}");
     }
     let n_points = ts.channels.iter().filter(|c| matches!(c.samples, Samples::Point(_))).count();
-    let _ = writeln!(s, "  channels: {} ({} points, {} scalars)", ts.channels.len(), n_points, ts.channels.len() - n_points);
-    let _ = writeln!(s, "  {:<28} {:<7} {:<10} {:>9} {:>6} {:>8}", "channel", "type", "unit", "missing", "gaps", "longest");
+    let _ = writeln!(
+        s,
+        "  channels: {} ({} points, {} scalars)",
+        ts.channels.len(),
+        n_points,
+        ts.channels.len() - n_points
+    );
+    let _ =
+        writeln!(s, "  {:<28} {:<7} {:<10} {:>9} {:>6} {:>8}", "channel", "type", "unit", "missing", "gaps", "longest");
     for c in &ts.channels {
         let gaps = c.gaps();
         let longest = gaps.iter().map(|g| g.1).max().unwrap_or(0);
@@ -65,7 +72,16 @@ fn describe_stream(s: &mut String, ts: &TimeSeries) {
             Samples::Point(_) => "point",
             Samples::Scalar(_) => c.kind.as_str(),
         };
-        let _ = writeln!(s, "  {:<28} {:<7} {:<10} {:>9} {:>6} {:>8}", c.name, ty, unit, c.n_missing(), gaps.len(), longest);
+        let _ = writeln!(
+            s,
+            "  {:<28} {:<7} {:<10} {:>9} {:>6} {:>8}",
+            c.name,
+            ty,
+            unit,
+            c.n_missing(),
+            gaps.len(),
+            longest
+        );
     }
     if ts.events.is_empty() {
         let _ = writeln!(s, "  events: none");

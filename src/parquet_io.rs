@@ -248,7 +248,8 @@ impl SeriesWriter {
         c.start_s = self.header.start_s;
         c.rate_hz = self.header.rate_hz;
         let mut df = to_dataframe(&c).map_err(|source| ParquetIoError::Polars { path: self.path.clone(), source })?;
-        let t: Vec<f64> = (0..chunk.len).map(|i| self.header.start_s + (self.rows + i) as f64 / self.header.rate_hz).collect();
+        let t: Vec<f64> =
+            (0..chunk.len).map(|i| self.header.start_s + (self.rows + i) as f64 / self.header.rate_hz).collect();
         df.replace("time", Column::new("time".into(), t))
             .map_err(|source| ParquetIoError::Polars { path: self.path.clone(), source })?;
         self.writer.write_batch(&df).map_err(|source| ParquetIoError::Polars { path: self.path.clone(), source })?;
@@ -269,7 +270,13 @@ mod tests {
     #[test]
     fn round_trip_keeps_values_nan_and_metadata() {
         let mut ts = TimeSeries::new("markers", 120.0, 0.5, 3);
-        ts.push(Channel::point("R.ASIS", ChannelKind::Marker, "m", "mm", vec![[1.0, 2.0, 3.0], [f64::NAN; 3], [4.0, 5.0, 6.5]]));
+        ts.push(Channel::point(
+            "R.ASIS",
+            ChannelKind::Marker,
+            "m",
+            "mm",
+            vec![[1.0, 2.0, 3.0], [f64::NAN; 3], [4.0, 5.0, 6.5]],
+        ));
         ts.push(Channel::scalar("angle", ChannelKind::Angle, "rad", "deg", vec![0.1, 0.2, f64::NAN]));
         ts.events.push(Event { name: "sync".into(), time_s: 0.51 });
         ts.provenance.push("test".into());

@@ -92,10 +92,22 @@ pub struct Channel {
 
 impl Channel {
     pub fn point(name: impl Into<String>, kind: ChannelKind, unit: &str, source_unit: &str, v: Vec<[f64; 3]>) -> Self {
-        Channel { name: name.into(), kind, unit: unit.into(), source_unit: source_unit.into(), samples: Samples::Point(v) }
+        Channel {
+            name: name.into(),
+            kind,
+            unit: unit.into(),
+            source_unit: source_unit.into(),
+            samples: Samples::Point(v),
+        }
     }
     pub fn scalar(name: impl Into<String>, kind: ChannelKind, unit: &str, source_unit: &str, v: Vec<f64>) -> Self {
-        Channel { name: name.into(), kind, unit: unit.into(), source_unit: source_unit.into(), samples: Samples::Scalar(v) }
+        Channel {
+            name: name.into(),
+            kind,
+            unit: unit.into(),
+            source_unit: source_unit.into(),
+            samples: Samples::Scalar(v),
+        }
     }
     /// Number of missing samples.
     pub fn n_missing(&self) -> usize {

@@ -158,7 +158,11 @@ fn pose(sub: &SynthSubject, theta: f64, t: f64, static_pose: bool) -> Vec<[f64; 
             perp = [-perp[0], -perp[1], 0.0];
         }
         let swivel = 0.03 * side * (1.0 + 0.3 * theta.sin());
-        let elbow = [shoulder[0] + a * u[0] + h * perp[0], shoulder[1] + a * u[1] + h * perp[1], shoulder[2] + a * u[2] + swivel];
+        let elbow = [
+            shoulder[0] + a * u[0] + h * perp[0],
+            shoulder[1] + a * u[1] + h * perp[1],
+            shoulder[2] + a * u[2] + swivel,
+        ];
         let wob = |k: f64| 0.002 * (2.0 * PI * 3.0 * t + k).sin();
         out.push(add(shoulder, [0.0, 0.03, 0.0])); // AC
         for (k, s) in [0.35, 0.5, 0.65].iter().enumerate() {
@@ -176,13 +180,21 @@ fn pose(sub: &SynthSubject, theta: f64, t: f64, static_pose: bool) -> Vec<[f64; 
         out.push(add(hand, [0.01, 0.01, -0.02 * side])); // M2
         out.push(add(hand, [0.01, -0.01, 0.03 * side])); // M5
     }
-    let lever = [(sub.handle_distance_m - 0.05) * theta.sin(), axle_y + (sub.handle_distance_m - 0.05) * theta.cos(), 0.27];
+    let lever =
+        [(sub.handle_distance_m - 0.05) * theta.sin(), axle_y + (sub.handle_distance_m - 0.05) * theta.cos(), 0.27];
     out.push(lever);
     out
 }
 
 /// Marker trajectories (mm, NaN gaps) of one trial.
-fn trial_markers(rng: &mut ChaCha8Rng, sub: &SynthSubject, prog: &LeverProgram, n: usize, rate: f64, static_pose: bool) -> Vec<Vec<[f64; 3]>> {
+fn trial_markers(
+    rng: &mut ChaCha8Rng,
+    sub: &SynthSubject,
+    prog: &LeverProgram,
+    n: usize,
+    rate: f64,
+    static_pose: bool,
+) -> Vec<Vec<[f64; 3]>> {
     let noise = Normal::new(0.0, 0.5).expect("noise sd");
     let names = marker_names();
     let mut m: Vec<Vec<[f64; 3]>> = vec![Vec::with_capacity(n); names.len()];
@@ -226,8 +238,16 @@ fn trial_forces(rng: &mut ChaCha8Rng, prog: &LeverProgram, duration: f64, rate: 
         let ft = if push { 60.0 * (PI * s / f).sin() } else { -6.0 * (PI * (s - f) / (1.0 - f)).sin() };
         let fr = if push { 10.0 * (PI * s / f).sin() } else { 2.0 };
         lf.time.push(tf);
-        lf.force.push([fr + offset[0] + noise.sample(rng), ft + offset[1] + noise.sample(rng), 3.0 * (2.0 * PI * s).sin() + offset[2] + noise.sample(rng)]);
-        lf.moment.push([0.02 * ft + 0.05 * noise.sample(rng), 0.01 * fr + 0.05 * noise.sample(rng), 0.5 * (PI * s).sin() + 0.05 * noise.sample(rng)]);
+        lf.force.push([
+            fr + offset[0] + noise.sample(rng),
+            ft + offset[1] + noise.sample(rng),
+            3.0 * (2.0 * PI * s).sin() + offset[2] + noise.sample(rng),
+        ]);
+        lf.moment.push([
+            0.02 * ft + 0.05 * noise.sample(rng),
+            0.01 * fr + 0.05 * noise.sample(rng),
+            0.5 * (PI * s).sin() + 0.05 * noise.sample(rng),
+        ]);
         lf.lever_angle.push(theta);
         let sync = if (SYNC_FORCE_TIME_S..SYNC_FORCE_TIME_S + 0.2).contains(&tf) { 5.0 } else { 0.0 };
         lf.sync.get_or_insert_with(Vec::new).push(sync);
@@ -245,12 +265,23 @@ pub fn write_sample(root: &Path, opts: &SampleOptions) -> Result<(), String> {
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut toml = format!(
         "# propel project: the generated sample (pipeline synth --seed {seed}).\n\
-         # Paths are relative to this file. Units SI unless a key says otherwise.\n\n\
-         [project]\nname = \"propel sample\"\nderived_dir = \"derived\"\nreports_dir = \"reports\"\n\n\
-         [ingest]\naxes = \"auto\"\nsmartwheel_rate_hz = 240.0\n\n\
-         [preprocess]\nmax_gap_s = 0.1\ngap_fill = \"cubic\"\nfilter_order = 2\ncutoff_method = \"fixed\"\n\
-         marker_cutoff_hz = 6.0\nforce_cutoff_hz = 10.0\nangle_cutoff_hz = 10.0\n\
-         residual_fc_min_hz = 1.0\nresidual_fc_max_hz = 20.0\nresample_hz = 0.0\n",
+         # Paths are relative to this file. Units are SI (m, s, Hz, kg) unless a key says otherwise.\n\
+         # Every key, its unit and default: src/config.rs.\n\n\
+         [project]\nname = \"propel sample\"\nderived_dir = \"derived\"   # stage outputs\nreports_dir = \"reports\"\n\n\
+         [ingest]\n\
+         axes = \"auto\"              # source axes of marker files: auto (what the file says, else ISB), isb, z_up\n\
+         smartwheel_rate_hz = 240.0   # SmartWheel files do not state their rate\n\n\
+         [preprocess]\n\
+         max_gap_s = 0.1              # longest gap filled by interpolation; longer gaps stay NaN\n\
+         gap_fill = \"cubic\"         # cubic | linear | none\n\
+         filter_order = 2             # Butterworth order per pass (applied forward and backward)\n\
+         cutoff_method = \"fixed\"    # fixed | residual (Winter's residual analysis)\n\
+         marker_cutoff_hz = 6.0       # -3 dB point of the zero-lag filter (two-pass corrected); 0 = none\n\
+         force_cutoff_hz = 10.0\n\
+         angle_cutoff_hz = 10.0\n\
+         residual_fc_min_hz = 1.0     # search range of the residual analysis\n\
+         residual_fc_max_hz = 20.0\n\
+         resample_hz = 0.0            # common output rate; 0 = the trial's marker rate\n",
         seed = opts.seed
     );
     for i in 0..opts.subjects {
@@ -260,7 +291,9 @@ pub fn write_sample(root: &Path, opts: &SampleOptions) -> Result<(), String> {
         let prog = LeverProgram::new(&mut rng, opts.duration_s);
         let n = (opts.duration_s * opts.marker_rate_hz).round() as usize;
         let names = marker_names();
-        for (file, static_pose, frames) in [("static.c3d", true, (2.0 * opts.marker_rate_hz) as usize), ("propulsion.c3d", false, n)] {
+        for (file, static_pose, frames) in
+            [("static.c3d", true, (2.0 * opts.marker_rate_hz) as usize), ("propulsion.c3d", false, n)]
+        {
             let pts = trial_markers(&mut rng, &sub, &prog, frames, opts.marker_rate_hz, static_pose);
             let mut spec = C3dWriteSpec::new(names.clone(), opts.marker_rate_hz, frames);
             if !static_pose {

@@ -40,11 +40,13 @@
 //!   -> samples per frame x point rate; POINT:DATA_START = 0 -> header word 9; a
 //!   file without parameters is read from the header alone.
 //! - Frames: the header first/last frame as stored; when the header is saturated
-//!   (last frame 65535, or last < first) the count comes from
+//!   (last frame 65535, or last < first) the count comes from, in this order,
 //!   TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD (two 16-bit words each),
-//!   POINT:FRAMES (int16 read as unsigned, or float) or POINT:LONG_FRAMES. Only the
-//!   frames that are actually present in the file are read (`frames_stored`),
-//!   so allocations are bounded by the input size.
+//!   POINT:LONG_FRAMES (float), a float POINT:FRAMES, or the 16-bit POINT:FRAMES.
+//!   Only the frames actually present in the file are read (`frames_stored`, which
+//!   can be fewer than declared), so allocations are bounded by the input size.
+//! - Time: frame 1 is t = 0 (C3D event times use the same origin), so the first
+//!   stored frame is at (first frame - 1) / rate.
 //! - Labels: POINT:LABELS (+ LABELS2, LABELS3, ... for more than 255 points),
 //!   ANALOG:LABELS (+2, ...), DESCRIPTIONS and UNITS likewise; fixed-width strings
 //!   with trailing blanks and NULs removed, leading and inner blanks kept.
@@ -53,7 +55,11 @@
 //!   CORNERS, CAL_MATRIX presence).
 //!
 //! [`to_recording`] converts to SI (m) and the ISB frame and records what it did.
-//! [`C3dWriter`] writes Intel/float C3D files (streaming, frame by frame).
+//! [`C3dWriter`] writes Intel/float C3D files (streaming, frame by frame): parameter
+//! section at block 2, POINT/ANALOG/EVENT/TRIAL/FORCE_PLATFORM/MANUFACTURER groups,
+//! invalid points as zeros with a 4th word of -1. Trials longer than 65535 frames
+//! get header last frame 65535, POINT:FRAMES 0xFFFF, POINT:LONG_FRAMES and the
+//! TRIAL start/end pair (ezc3d 1.7.2 and python-c3d 0.6.0 read such files whole).
 
 use crate::readers::ReadError;
 use crate::series::{AxisMap, Channel, ChannelKind, Event, ISB_FRAME, Recording, TimeSeries};
@@ -84,6 +90,7 @@ pub enum Processor {
 }
 
 impl Processor {
+    /// From the processor byte of the parameter section (84, 85, 86).
     pub fn from_byte(b: u8) -> Option<Self> {
         match b {
             84 => Some(Processor::Intel),
@@ -92,6 +99,7 @@ impl Processor {
             _ => None,
         }
     }
+    /// The processor byte (84, 85, 86).
     pub fn byte(self) -> u8 {
         match self {
             Processor::Intel => 84,
@@ -248,6 +256,7 @@ pub struct C3dHeader {
 }
 
 /// Reads the header and the processor type (which decides how the header words are read).
+/// Rates in Hz, event times in s, frame numbers and counts as stored.
 ///
 /// Errors: file shorter than 512 bytes, key byte not 0x50, parameter block
 /// pointer 0 or 1 or past the end of the file, unknown processor byte.
@@ -360,6 +369,7 @@ impl Parameter {
             ParamValues::Float(v) => v.len(),
         }
     }
+    /// No elements (e.g. dimensions [6, 0]).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -432,6 +442,7 @@ pub struct Group {
 }
 
 impl Group {
+    /// Parameter by name (case-insensitive).
     pub fn param(&self, name: &str) -> Option<&Parameter> {
         self.params.iter().find(|p| p.name.eq_ignore_ascii_case(name))
     }
@@ -539,6 +550,7 @@ fn parse_parameters(
         p = n;
     }
     // Attach parameters to their groups.
+    let mut seen: std::collections::HashSet<(u8, String)> = std::collections::HashSet::with_capacity(pending.len());
     for (gid, param) in pending {
         let idx = match groups.iter().position(|g| g.id == gid) {
             Some(i) => i,
@@ -555,7 +567,7 @@ fn parse_parameters(
             }
         };
         let g = &mut groups[idx];
-        if g.params.iter().any(|q| q.name == param.name) {
+        if !seen.insert((g.id, param.name.clone())) {
             warnings.push(format!("parameter {}:{} defined twice; kept the first", g.name, param.name));
         } else {
             g.params.push(param);
@@ -567,11 +579,8 @@ fn parse_parameters(
         match merged.iter_mut().find(|m| !g.name.is_empty() && m.name == g.name) {
             Some(m) => {
                 warnings.push(format!("group {} defined twice; parameters merged", g.name));
-                for p in g.params {
-                    if !m.params.iter().any(|q| q.name == p.name) {
-                        m.params.push(p);
-                    }
-                }
+                let have: std::collections::HashSet<String> = m.params.iter().map(|q| q.name.clone()).collect();
+                m.params.extend(g.params.into_iter().filter(|p| !have.contains(&p.name)));
             }
             None => merged.push(g),
         }
@@ -790,15 +799,15 @@ impl C3d {
         v.dedup();
         v
     }
-    /// Number of points.
+    /// Number of points (POINT:USED, or header word 2).
     pub fn point_count(&self) -> usize {
         self.points.len()
     }
-    /// Number of analog channels.
+    /// Number of analog channels (ANALOG:USED, or header word 3 / word 10).
     pub fn analog_count(&self) -> usize {
         self.analog.len()
     }
-    /// Analog samples per channel.
+    /// Analog samples per channel (frames stored x samples per frame).
     pub fn analog_samples_per_channel(&self) -> usize {
         self.analog.first().map_or(0, Vec::len)
     }
@@ -844,8 +853,9 @@ fn two_words(p: &Parameter) -> Option<u32> {
     }
 }
 
-/// Parses a C3D file held in memory. Coordinates stay in the source units and
-/// axes (see [`C3d::point_units`]); analog values are scaled to ANALOG:UNITS.
+/// Parses a C3D file held in memory. Coordinates and residuals stay in the source
+/// units and axes (see [`C3d::point_units`]), rates are in Hz, analog values are
+/// scaled to ANALOG:UNITS. Errors name the byte, header word or parameter.
 pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
     let (header, processor) = parse_header(bytes, file)?;
     let mut warnings = Vec::new();
@@ -935,29 +945,27 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
     let hl = u32::from(header.last_frame);
     let saturated = header.last_frame == u16::MAX || hl < hf;
     let (first_frame, last_frame, frames_declared) = if saturated {
+        // In order of exactness: the 32-bit TRIAL pair, POINT:LONG_FRAMES, a float
+        // POINT:FRAMES, the larger of the 16-bit POINT:FRAMES and the header range.
         let start = gp("TRIAL", "ACTUAL_START_FIELD").and_then(two_words).unwrap_or(hf);
-        let mut best: Option<u64> = if hl >= hf { Some(u64::from(hl - hf) + 1) } else { None };
-        let mut consider = |n: u64| best = Some(best.map_or(n, |b| b.max(n)));
-        if let Some(end) = gp("TRIAL", "ACTUAL_END_FIELD").and_then(two_words)
-            && end >= start
-        {
-            consider(u64::from(end - start) + 1);
-        }
-        if let Some(p) = gp("POINT", "FRAMES") {
-            let n = match p.values {
-                ParamValues::Float(_) => p.first_f64().filter(|v| v.is_finite() && *v >= 0.0).map(|v| v as u64),
-                _ => p.first_u16().map(u64::from),
-            };
-            if let Some(n) = n {
-                consider(n);
-            }
-        }
-        if let Some(v) =
-            gp("POINT", "LONG_FRAMES").and_then(Parameter::first_f64).filter(|v| v.is_finite() && *v >= 0.0)
-        {
-            consider(v as u64);
-        }
-        let n = best.unwrap_or(0);
+        let trial = gp("TRIAL", "ACTUAL_END_FIELD")
+            .and_then(two_words)
+            .filter(|&end| end >= start)
+            .map(|end| u64::from(end - start) + 1);
+        let float_count = |p: Option<&Parameter>| {
+            p.filter(|p| matches!(p.values, ParamValues::Float(_)))
+                .and_then(Parameter::first_f64)
+                .filter(|v| v.is_finite() && *v >= 0.0)
+                .map(|v| v as u64)
+        };
+        let long_frames = float_count(gp("POINT", "LONG_FRAMES"));
+        let float_frames = float_count(gp("POINT", "FRAMES"));
+        let short = gp("POINT", "FRAMES")
+            .filter(|p| !matches!(p.values, ParamValues::Float(_)))
+            .and_then(Parameter::first_u16)
+            .map(u64::from)
+            .max(if hl >= hf { Some(u64::from(hl - hf) + 1) } else { None });
+        let n = trial.or(long_frames).or(float_frames).or(short).unwrap_or(0);
         let n_usize = usize::try_from(n).unwrap_or(usize::MAX);
         let last = u64::from(start).saturating_add(n).saturating_sub(1);
         (start, u32::try_from(last).unwrap_or(u32::MAX), n_usize)
@@ -1242,9 +1250,11 @@ fn parse_screen_axis(s: &str) -> Option<(usize, f64)> {
     Some((axis, sign))
 }
 
-/// Unique, non-empty channel names.
+/// Unique, non-empty channel names (missing labels become `<prefix><n>`, repeats get `_2`, `_3`, ...).
 fn unique_names(labels: &[String], n: usize, prefix: &str) -> (Vec<String>, usize) {
     let mut out: Vec<String> = Vec::with_capacity(n);
+    let mut seen: std::collections::HashSet<String> = std::collections::HashSet::with_capacity(n);
+    let mut next_suffix: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     let mut renamed = 0;
     for i in 0..n {
         let base = labels.get(i).map(|s| s.trim()).filter(|s| !s.is_empty());
@@ -1255,14 +1265,17 @@ fn unique_names(labels: &[String], n: usize, prefix: &str) -> (Vec<String>, usiz
                 format!("{prefix}{}", i + 1)
             }
         };
-        if out.contains(&name) {
-            let mut k = 2;
-            while out.contains(&format!("{name}_{k}")) {
-                k += 1;
+        if seen.contains(&name) {
+            // Next free suffix for this base name; the counter keeps this linear.
+            let k = next_suffix.entry(name.clone()).or_insert(2);
+            while seen.contains(&format!("{name}_{k}")) {
+                *k += 1;
             }
             name = format!("{name}_{k}");
+            *k += 1;
             renamed += 1;
         }
+        seen.insert(name.clone());
         out.push(name);
     }
     (out, renamed)
@@ -1621,7 +1634,8 @@ pub struct C3dWriter<W: Write> {
 }
 
 impl<W: Write> C3dWriter<W> {
-    /// Writes the header and the parameter section.
+    /// Writes the header and the parameter section (rates in Hz; coordinates are later
+    /// written in `spec.point_units`). Errors name the limit that the spec exceeds.
     pub fn new(mut out: W, spec: &C3dWriteSpec) -> Result<Self, String> {
         let n_points = spec.point_labels.len();
         let n_analog = spec.analog_labels.len();
@@ -1668,10 +1682,12 @@ impl<W: Write> C3dWriter<W> {
         p(1, "SCALE", "Negative: float storage", WValue::Float(vec![-1.0], vec![]));
         p(1, "RATE", "3-D frame rate in Hz", WValue::Float(vec![rate], vec![]));
         p(1, "DATA_START", "First block of the 3-D data", WValue::Int(vec![0], vec![]));
-        if spec.n_frames <= u16::MAX as usize {
-            p(1, "FRAMES", "Number of 3-D frames", WValue::Int(vec![spec.n_frames as u16 as i16], vec![]));
-        } else {
-            p(1, "FRAMES", "Number of 3-D frames", WValue::Float(vec![spec.n_frames as f32], vec![]));
+        // POINT:FRAMES is a 16-bit count (0xFFFF when longer, as ezc3d writes it); longer
+        // trials also get POINT:LONG_FRAMES (float) and the TRIAL start/end pair below.
+        let frames16 = spec.n_frames.min(u16::MAX as usize) as u16 as i16;
+        p(1, "FRAMES", "Number of 3-D frames (65535 = see POINT:LONG_FRAMES)", WValue::Int(vec![frames16], vec![]));
+        if spec.n_frames > u16::MAX as usize {
+            p(1, "LONG_FRAMES", "Number of 3-D frames", WValue::Float(vec![spec.n_frames as f32], vec![]));
         }
         p(1, "UNITS", "Units of the 3-D data", WValue::Str(spec.point_units.clone()));
         p(1, "X_SCREEN", "Screen X axis", WValue::Str(spec.x_screen.clone()));
@@ -1768,7 +1784,9 @@ impl<W: Write> C3dWriter<W> {
         put16(&mut h, 6, 0);
         putf(&mut h, 7, -1.0);
         put16(&mut h, 9, data_block as u16);
-        put16(&mut h, 10, spf as u16);
+        // Without analog channels: 1 sample per frame and ANALOG:RATE = POINT:RATE, so
+        // that word 10 = ANALOG:RATE / POINT:RATE holds (python-c3d checks this).
+        put16(&mut h, 10, spf.max(1) as u16);
         putf(&mut h, 11, rate);
         put16(&mut h, 150, KEY_12345);
         put16(&mut h, 151, 0);
@@ -2286,6 +2304,19 @@ mod tests {
         // Caller-supplied axes win; absent screen axes are "assumed".
         let r2 = to_recording(&c, "t.c3d", Some(AxisMap::IDENTITY));
         assert!(r2.streams[0].provenance.iter().any(|l| l.contains("given by the caller")));
+    }
+
+    #[test]
+    fn channel_names_are_unique_and_linear_time() {
+        let labels = vec!["A".to_string(), String::new(), "A".into(), "A_2".into(), "A".into()];
+        let (n, renamed) = unique_names(&labels, 6, "Point");
+        assert_eq!(n, ["A", "Point2", "A_2", "A_2_2", "A_3", "Point6"]);
+        assert_eq!(renamed, 5);
+        let many = vec!["*".to_string(); 65535];
+        let t = std::time::Instant::now();
+        let (n, _) = unique_names(&many, 65535, "P");
+        assert_eq!(n[65534], "*_65535");
+        assert!(t.elapsed().as_secs() < 5);
     }
 
     #[test]

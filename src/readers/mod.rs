@@ -93,7 +93,8 @@ pub fn detect(path: &Path, bytes: &[u8]) -> Option<Format> {
             let first = head.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
             if first.starts_with("Format Version") {
                 Some(Format::MotiveCsv)
-            } else if first.starts_with('#') || first.contains("Fx[") || first.to_ascii_lowercase().starts_with("time") {
+            } else if first.starts_with('#') || first.contains("Fx[") || first.to_ascii_lowercase().starts_with("time")
+            {
                 Some(Format::LeverForceCsv)
             } else {
                 Some(Format::SmartWheelCsv)
@@ -119,8 +120,7 @@ pub fn read_bytes(bytes: &[u8], file: &str, format: Format, opts: &ReadOptions) 
 pub fn read_path(path: &Path, opts: &ReadOptions) -> Result<Recording, ReadError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| ReadError::new(&file, "", format!("cannot read: {e}")))?;
-    let format = detect(path, &bytes).ok_or_else(|| {
-        ReadError::new(&file, "", "unknown file type (expected .c3d, .trc, .mot, .sto or .csv)")
-    })?;
+    let format = detect(path, &bytes)
+        .ok_or_else(|| ReadError::new(&file, "", "unknown file type (expected .c3d, .trc, .mot, .sto or .csv)"))?;
     read_bytes(&bytes, &file, format, opts)
 }

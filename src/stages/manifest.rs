@@ -51,10 +51,7 @@ impl Manifest {
 
     /// Loads the manifest; a missing or unreadable one counts as empty (everything re-runs).
     pub fn load(subject_dir: &Path) -> Manifest {
-        std::fs::read(Self::path(subject_dir))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .unwrap_or_default()
+        std::fs::read(Self::path(subject_dir)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
     }
 
     /// Saves atomically.

@@ -74,11 +74,15 @@ impl Outputs {
     }
 
     pub fn write_bytes(&mut self, target: PathBuf, bytes: &[u8]) -> Result<(), StageError> {
-        self.write(target, |tmp| std::fs::write(tmp, bytes).map_err(|e| StageError::new(format!("{}: {e}", tmp.display()))))
+        self.write(target, |tmp| {
+            std::fs::write(tmp, bytes).map_err(|e| StageError::new(format!("{}: {e}", tmp.display())))
+        })
     }
 
     pub fn write_timeseries(&mut self, target: PathBuf, ts: &crate::series::TimeSeries) -> Result<(), StageError> {
-        self.write(target, |tmp| crate::parquet_io::write_timeseries(ts, tmp).map_err(|e| StageError::new(e.to_string())))
+        self.write(target, |tmp| {
+            crate::parquet_io::write_timeseries(ts, tmp).map_err(|e| StageError::new(e.to_string()))
+        })
     }
 
     fn discard(self) {
@@ -147,11 +151,7 @@ fn rel(cfg: &Config, p: &Path) -> String {
 }
 
 /// Current input records of a plan. Missing inputs are reported by name.
-fn input_records(
-    cfg: &Config,
-    plan: &Plan,
-    hasher: &mut Hasher,
-) -> Result<BTreeMap<String, FileRecord>, Vec<String>> {
+fn input_records(cfg: &Config, plan: &Plan, hasher: &mut Hasher) -> Result<BTreeMap<String, FileRecord>, Vec<String>> {
     let mut out = BTreeMap::new();
     let mut missing = Vec::new();
     for p in &plan.inputs {
@@ -167,13 +167,16 @@ fn input_records(
     if missing.is_empty() { Ok(out) } else { Err(missing) }
 }
 
+/// A stage's plan with the records of its inputs as they are now.
+type Planned = (Plan, BTreeMap<String, FileRecord>);
+
 /// Compares a stage against its manifest record.
 fn evaluate(
     stage: &dyn Stage,
     ctx: &StageCtx,
     record: Option<&StageRecord>,
     hasher: &mut Hasher,
-) -> (Freshness, Option<(Plan, BTreeMap<String, FileRecord>)>) {
+) -> (Freshness, Option<Planned>) {
     let plan = match stage.plan(ctx) {
         Ok(p) => p,
         Err(e) => return (Freshness::Failed(format!("cannot plan: {e}")), None),
@@ -314,10 +317,13 @@ fn execute(stage: &dyn Stage, ctx: &StageCtx, plan: Plan, manifest: &mut Manifes
         Ok(summary) => {
             // Outputs of an earlier run that this run did not write are removed, so no
             // stale file remains that looks like part of the fresh result.
-            let old: Vec<String> = manifest.stages.get(stage.name()).map(|r| r.outputs.keys().cloned().collect()).unwrap_or_default();
+            let old: Vec<String> =
+                manifest.stages.get(stage.name()).map(|r| r.outputs.keys().cloned().collect()).unwrap_or_default();
             let written = match outs.commit() {
                 Ok(w) => w,
-                Err(e) => return fail(stage, ctx, &plan, inputs, manifest, format!("cannot move outputs into place: {e}")),
+                Err(e) => {
+                    return fail(stage, ctx, &plan, inputs, manifest, format!("cannot move outputs into place: {e}"));
+                }
             };
             let mut outputs = BTreeMap::new();
             for p in &written {

@@ -76,7 +76,8 @@ impl Stage for Preprocess {
                 report = Some(r);
                 Ok(())
             })?;
-            let text = serde_json::to_vec_pretty(&report.map(|r| r.json)).map_err(|e| StageError::new(e.to_string()))?;
+            let text =
+                serde_json::to_vec_pretty(&report.map(|r| r.json)).map_err(|e| StageError::new(e.to_string()))?;
             out.write_bytes(ctx.out_path(NAME, &format!("{}.report.json", t.name)), &text)?;
         }
         Ok(format!("{} trials, {rows} rows", ctx.subject.trials.len()))
@@ -118,29 +119,52 @@ pub fn event_matches(name: &str, wanted: &str) -> bool {
 }
 
 /// Sync offset o (force time + o = marker time) and how it was found.
-fn sync_offset(trial: &Trial, markers: Option<&TimeSeries>, forces: Option<&TimeSeries>) -> Result<(f64, String), StageError> {
+fn sync_offset(
+    trial: &Trial,
+    markers: Option<&TimeSeries>,
+    forces: Option<&TimeSeries>,
+) -> Result<(f64, String), StageError> {
     if let Some(o) = trial.sync_offset_s {
         return Ok((o, format!("sync offset {o} s from the config")));
     }
     if let Some(ev) = &trial.sync_event {
         let find = |ts: Option<&TimeSeries>, what: &str| -> Result<f64, StageError> {
-            ts.and_then(|s| s.events.iter().find(|e| event_matches(&e.name, ev)).map(|e| e.time_s))
-                .ok_or_else(|| StageError::new(format!("trial {}: sync event {ev:?} not found in the {what} file", trial.name)))
+            ts.and_then(|s| s.events.iter().find(|e| event_matches(&e.name, ev)).map(|e| e.time_s)).ok_or_else(|| {
+                StageError::new(format!("trial {}: sync event {ev:?} not found in the {what} file", trial.name))
+            })
         };
         let tm = find(markers, "marker")?;
         let tf = find(forces, "force")?;
-        return Ok((tm - tf, format!("sync event {ev:?}: marker time {tm} s, force time {tf} s, offset {} s", tm - tf)));
+        return Ok((
+            tm - tf,
+            format!("sync event {ev:?}: marker time {tm} s, force time {tf} s, offset {} s", tm - tf),
+        ));
     }
     Ok((0.0, "no sync given: force and marker clocks taken as equal".into()))
 }
 
-/// Processes one trial from its ingest files into `out_path` (Parquet, streamed).
+/// Processes one trial from its ingest files into `out_path` (Parquet, streamed), in
+/// chunks of [`CHUNK_S`] seconds.
 pub fn preprocess_trial(
     markers: Option<&Path>,
     forces: Option<&Path>,
     trial: &Trial,
     pp: &PreprocessConfig,
     out_path: &Path,
+) -> Result<TrialReport, StageError> {
+    preprocess_trial_chunked(markers, forces, trial, pp, out_path, CHUNK_S, PAD_S)
+}
+
+/// [`preprocess_trial`] with a chosen chunk length and margin in s (tests use short
+/// chunks to check that chunking does not change the result).
+pub fn preprocess_trial_chunked(
+    markers: Option<&Path>,
+    forces: Option<&Path>,
+    trial: &Trial,
+    pp: &PreprocessConfig,
+    out_path: &Path,
+    chunk_s: f64,
+    pad_s: f64,
 ) -> Result<TrialReport, StageError> {
     let mh = markers.map(read_header).transpose().map_err(err)?;
     let fh = forces.map(read_header).transpose().map_err(err)?;
@@ -203,7 +227,7 @@ pub fn preprocess_trial(
     header.provenance.push(steps);
 
     let mut writer = SeriesWriter::create(out_path, &header).map_err(err)?;
-    let chunk_rows = ((CHUNK_S * rate) as usize).max(1);
+    let chunk_rows = ((chunk_s * rate) as usize).max(1);
     let mut a = 0;
     while a < n_out {
         let b = (a + chunk_rows).min(n_out);
@@ -213,12 +237,12 @@ pub fn preprocess_trial(
         let mut ci = 0;
         for (h, off, path) in &sources {
             // Source rows covering [ta - PAD, tb + PAD] in the source clock.
-            let whole = h.len <= chunk_rows + 2 * (PAD_S * h.rate_hz) as usize;
+            let whole = h.len as f64 <= (chunk_s + 2.0 * pad_s) * h.rate_hz;
             let (s0, s1) = if whole {
                 (0, h.len)
             } else {
-                let first = ((ta - off - PAD_S - h.start_s) * h.rate_hz).floor().max(0.0) as usize;
-                let last = (((tb - off + PAD_S - h.start_s) * h.rate_hz).ceil().max(0.0) as usize + 1).min(h.len);
+                let first = ((ta - off - pad_s - h.start_s) * h.rate_hz).floor().max(0.0) as usize;
+                let last = (((tb - off + pad_s - h.start_s) * h.rate_hz).ceil().max(0.0) as usize + 1).min(h.len);
                 (first.min(h.len), last)
             };
             let src = read_rows(path, s0, s1 - s0).map_err(err)?;
@@ -344,7 +368,8 @@ fn process_channel(
             plan.filled += before - miss(&q);
             let mut outc: Vec<Vec<f64>> = Vec::with_capacity(3);
             for k in 0..3 {
-                let x: Vec<f64> = q.iter().map(|s| if s.iter().all(|c| c.is_finite()) { s[k] } else { f64::NAN }).collect();
+                let x: Vec<f64> =
+                    q.iter().map(|s| if s.iter().all(|c| c.is_finite()) { s[k] } else { f64::NAN }).collect();
                 let y = filt(&x)?;
                 outc.push(resample::resample_uniform(&y, rate_in, start_in, rate_out, start_out, n_out, interp));
             }

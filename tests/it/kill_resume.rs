@@ -19,7 +19,7 @@ fn killed_runs_resume_to_identical_outputs() {
     let victim = sample_project("kill-victim");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20261214);
     let mut kills = 0;
-    for _ in 0..12 {
+    for _ in 0..30 {
         let delay = Duration::from_micros(rng.random_range(0..full.as_micros().max(1000) as u64));
         let mut child = Command::new(env!("CARGO_BIN_EXE_pipeline"))
             .current_dir(&victim)
@@ -35,11 +35,15 @@ fn killed_runs_resume_to_identical_outputs() {
         // Sometimes force a re-run of a stage so that kills also land in re-writes.
         if rng.random_range(0..3) == 0 {
             let s = if rng.random_range(0..2) == 0 { "ingest" } else { "preprocess" };
-            let _ = Command::new(env!("CARGO_BIN_EXE_pipeline")).current_dir(&victim).args(["run", "--quiet", "--force", "--stage", s]).spawn().map(|mut c| {
-                std::thread::sleep(delay / 2);
-                let _ = c.kill();
-                let _ = c.wait();
-            });
+            let _ = Command::new(env!("CARGO_BIN_EXE_pipeline"))
+                .current_dir(&victim)
+                .args(["run", "--quiet", "--force", "--stage", s])
+                .spawn()
+                .map(|mut c| {
+                    std::thread::sleep(delay / 2);
+                    let _ = c.kill();
+                    let _ = c.wait();
+                });
         }
     }
     let o = pipeline(&victim, &["run", "--quiet"]);
@@ -52,6 +56,7 @@ fn killed_runs_resume_to_identical_outputs() {
         assert!(a == b, "{} differs after {kills} kills", f.display());
     }
     println!("{kills} runs killed mid-way; outputs identical to the uninterrupted run");
+    assert!(kills >= 5, "only {kills} runs were killed before finishing: the test did not exercise resumption");
     let o = pipeline(&victim, &["run"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("everything is fresh"));
 }

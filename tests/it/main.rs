@@ -6,6 +6,7 @@ mod conformance;
 mod kill_resume;
 mod mutation;
 mod pipeline_cli;
+mod preprocess;
 mod pyarrow_readback;
 mod real_data;
 mod util;

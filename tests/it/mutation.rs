@@ -20,7 +20,8 @@ fn own_samples() -> Vec<(Format, String, Vec<u8>)> {
         0.00,1.0,2.0,3.0,0.1,0.2,0.3,-5.0,0\n0.01,1.5,2.5,3.5,0.1,0.2,0.3,-4.0,5\n0.02,2.0,3.0,4.0,0.1,0.2,0.3,-3.0,5\n";
     let mut sw = String::new();
     for i in 0..40 {
-        let row: Vec<String> = (0..24).map(|c| if c < 2 { i.to_string() } else { format!("{}.5", c * i % 97) }).collect();
+        let row: Vec<String> =
+            (0..24).map(|c| if c < 2 { i.to_string() } else { format!("{}.5", c * i % 97) }).collect();
         sw.push_str(&row.join(","));
         sw.push_str("\r\n");
     }
@@ -142,6 +143,9 @@ fn mutated_inputs_never_panic_hang_or_blow_up_memory() {
         }
     }
     worker.join().unwrap();
-    println!("mutation test: {n} mutated inputs, no panic, no hang; peak {} bytes for {} ({} bytes)", worst.2, worst.0, worst.1);
+    println!(
+        "mutation test: {n} mutated inputs, no panic, no hang; peak {} bytes for {} ({} bytes)",
+        worst.2, worst.0, worst.1
+    );
     assert!(n >= 2000, "only {n} mutations ran");
 }

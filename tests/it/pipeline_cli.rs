@@ -17,7 +17,10 @@ fn run_caches_and_status_explains_staleness() {
 
     // Nothing changed: all fresh, nothing re-run, no output rewritten.
     let mtimes = |d: &std::path::Path| -> Vec<std::time::SystemTime> {
-        data_files(&d.join("derived")).iter().map(|f| std::fs::metadata(d.join("derived").join(f)).unwrap().modified().unwrap()).collect()
+        data_files(&d.join("derived"))
+            .iter()
+            .map(|f| std::fs::metadata(d.join("derived").join(f)).unwrap().modified().unwrap())
+            .collect()
     };
     let before = mtimes(&dir);
     let t = Instant::now();

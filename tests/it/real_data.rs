@@ -11,7 +11,13 @@ fn data(rel: &str) -> std::path::PathBuf {
 
 #[test]
 fn fei_nta_trc_files_load_as_150_hz_28_markers_in_metres() {
-    for f in ["day1/propulsion1.trc", "day1/propulsion2.trc", "day1/propulsion3.trc", "day1/propulsion4.trc", "day2/trial-02/wc2.trc"] {
+    for f in [
+        "day1/propulsion1.trc",
+        "day1/propulsion2.trc",
+        "day1/propulsion3.trc",
+        "day1/propulsion4.trc",
+        "day2/trial-02/wc2.trc",
+    ] {
         let rec = read_path(&data(&format!("fei-nta-propulsion/{f}")), &ReadOptions::default()).unwrap();
         let m = rec.stream("markers").unwrap();
         assert_eq!(m.rate_hz, 150.0, "{f}");
@@ -36,7 +42,9 @@ fn fei_nta_trc_files_load_as_150_hz_28_markers_in_metres() {
         .collect();
     d.sort_by(f64::total_cmp);
     assert!((d[d.len() / 2] - 0.629).abs() < 0.005, "RW-LW {}", d[d.len() / 2]);
-    assert!(rw.iter().zip(lw).filter(|(a, b)| a[2].is_finite() && b[2].is_finite()).all(|(a, b)| a[2] > 0.2 && b[2] < -0.2));
+    assert!(
+        rw.iter().zip(lw).filter(|(a, b)| a[2].is_finite() && b[2].is_finite()).all(|(a, b)| a[2] > 0.2 && b[2] < -0.2)
+    );
     // All 28 markers present on frames 436..=1029 (README), a stretch of 594 frames.
     let all_present = (0..m.len).filter(|&i| m.channels.iter().all(|c| c.samples.present(i))).count();
     assert_eq!(all_present, 594);
@@ -49,7 +57,11 @@ fn fei_nta_trc_files_load_as_150_hz_28_markers_in_metres() {
 
 #[test]
 fn smartwheel_files_load_at_240_hz() {
-    for (f, rows) in [("kineticstoolkit/timeseries_example.csv", 15741usize), ("fei-nta-propulsion/day2/trial-02/SW1-02.csv", 0), ("fei-nta-propulsion/day2/trial-02/SW2-02.csv", 0)] {
+    for (f, rows) in [
+        ("kineticstoolkit/timeseries_example.csv", 15741usize),
+        ("fei-nta-propulsion/day2/trial-02/SW1-02.csv", 0),
+        ("fei-nta-propulsion/day2/trial-02/SW2-02.csv", 0),
+    ] {
         let rec = read_path(&data(f), &ReadOptions::default()).unwrap();
         let k = rec.stream("kinetics").unwrap();
         assert_eq!(k.rate_hz, 240.0, "{f}");
@@ -63,7 +75,11 @@ fn smartwheel_files_load_at_240_hz() {
     // hand-marked push (8.56 .. 9.93 s).
     let rec = read_path(&data("kineticstoolkit/timeseries_example.csv"), &ReadOptions::default()).unwrap();
     let k = rec.stream("kinetics").unwrap();
-    let (Samples::Point(m), Samples::Point(f)) = (&k.channel("moment").unwrap().samples, &k.channel("force").unwrap().samples) else { panic!() };
+    let (Samples::Point(m), Samples::Point(f)) =
+        (&k.channel("moment").unwrap().samples, &k.channel("force").unwrap().samples)
+    else {
+        panic!()
+    };
     let (a, b) = ((8.56 * 240.0) as usize, (9.93 * 240.0) as usize);
     let mz = m[a..b].iter().map(|v| v[2]).sum::<f64>() / (b - a) as f64;
     let fy = f[a..b].iter().map(|v| v[1]).sum::<f64>() / (b - a) as f64;
