@@ -55,6 +55,9 @@
 //!   CORNERS, CAL_MATRIX presence).
 //!
 //! [`to_recording`] converts to SI (m) and the ISB frame and records what it did.
+//! [`C3dStream`] reads a file from disk (or any `Read + Seek`) block by block with the
+//! same header/parameter parsing, frame decoding and conversion as [`parse`] and
+//! [`to_recording`], so memory is bounded by the block size, not the file size.
 //! [`C3dWriter`] writes Intel/float C3D files (streaming, frame by frame): parameter
 //! section at block 2, POINT/ANALOG/EVENT/TRIAL/FORCE_PLATFORM/MANUFACTURER groups,
 //! invalid points as zeros with a 4th word of -1. Trials longer than 65535 frames
@@ -62,9 +65,10 @@
 //! TRIAL start/end pair (ezc3d 1.7.2 and python-c3d 0.6.0 read such files whole).
 
 use crate::readers::ReadError;
-use crate::series::{AxisMap, Channel, ChannelKind, Event, ISB_FRAME, Recording, TimeSeries};
+use crate::series::{AxisMap, Channel, ChannelKind, Event, ISB_FRAME, Recording, Samples, TimeSeries};
+use std::cell::Cell;
 use std::collections::BTreeMap;
-use std::io::Write;
+use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 
 const BLOCK: usize = 512;
 /// Header key (byte 2 of the file and of the parameter section).
@@ -188,13 +192,54 @@ impl Storage {
     }
 }
 
-/// Copies `N` bytes at `at`, or None when they are not all in `b`.
-fn rd<const N: usize>(b: &[u8], at: usize) -> Option<[u8; N]> {
-    let end = at.checked_add(N)?;
-    let s = b.get(at..end)?;
-    let mut a = [0u8; N];
-    a.copy_from_slice(s);
-    Some(a)
+/// The bytes of a file, or of a prefix of it, with the length of the whole file.
+///
+/// Header and parameter parsing read through this. Reading past the bytes held fails
+/// (as reading past the end of the file does) and the end asked for is remembered, so
+/// that [`C3dStream`], which holds only a prefix, can load more and parse again until
+/// no read falls outside its prefix; the result is then the one the whole file gives.
+/// With the whole file in memory it is a plain slice.
+struct Src<'a> {
+    bytes: &'a [u8],
+    /// Length of the whole file (>= `bytes.len()`).
+    len: usize,
+    /// Largest end offset asked for past `bytes` (0 when none).
+    want: Cell<usize>,
+}
+
+impl<'a> Src<'a> {
+    fn whole(bytes: &'a [u8]) -> Self {
+        Src { bytes, len: bytes.len(), want: Cell::new(0) }
+    }
+    fn prefix(bytes: &'a [u8], len: usize) -> Self {
+        Src { bytes, len: len.max(bytes.len()), want: Cell::new(0) }
+    }
+    /// Bytes `start..end`, or None when they are not all held.
+    fn get(&self, start: usize, end: usize) -> Option<&'a [u8]> {
+        if end > self.bytes.len() {
+            self.want.set(self.want.get().max(end));
+        }
+        self.bytes.get(start..end)
+    }
+    fn byte(&self, at: usize) -> Option<u8> {
+        self.get(at, at.checked_add(1)?)?.first().copied()
+    }
+    /// Copies `N` bytes at `at`, or None when they are not all held.
+    fn rd<const N: usize>(&self, at: usize) -> Option<[u8; N]> {
+        let s = self.get(at, at.checked_add(N)?)?;
+        let mut a = [0u8; N];
+        a.copy_from_slice(s);
+        Some(a)
+    }
+    /// Whether a read fell past the prefix while more of the file exists: parse again
+    /// with at least `want_len()` bytes.
+    fn short(&self) -> bool {
+        self.want.get() > self.bytes.len() && self.bytes.len() < self.len
+    }
+    /// Prefix length to load next: what was asked for, at least twice what is held, at most the file.
+    fn want_len(&self) -> usize {
+        self.want.get().max(self.bytes.len().saturating_mul(2)).min(self.len)
+    }
 }
 
 /// Fixed-width text: trailing blanks and NULs removed, bytes read as Latin-1.
@@ -261,15 +306,18 @@ pub struct C3dHeader {
 /// Errors: file shorter than 512 bytes, key byte not 0x50, parameter block
 /// pointer 0 or 1 or past the end of the file, unknown processor byte.
 pub fn parse_header(bytes: &[u8], file: &str) -> Result<(C3dHeader, Processor), ReadError> {
-    if bytes.len() < BLOCK {
+    header_from(&Src::whole(bytes), file)
+}
+
+fn header_from(src: &Src, file: &str) -> Result<(C3dHeader, Processor), ReadError> {
+    let block = src.get(0, BLOCK).filter(|_| src.len >= BLOCK);
+    let Some(&[parameter_block, magic, ..]) = block else {
         return Err(ReadError::new(
             file,
             "byte 0",
-            format!("file is {} bytes; a C3D file starts with a 512-byte header", bytes.len()),
+            format!("file is {} bytes; a C3D file starts with a 512-byte header", src.len),
         ));
-    }
-    let parameter_block = bytes[0];
-    let magic = bytes[1];
+    };
     if magic != C3D_KEY {
         return Err(ReadError::new(file, "byte 2", format!("expected the C3D key 0x50, found 0x{magic:02x}")));
     }
@@ -281,14 +329,11 @@ pub fn parse_header(bytes: &[u8], file: &str) -> Result<(C3dHeader, Processor), 
         ));
     }
     let pstart = (usize::from(parameter_block) - 1) * BLOCK;
-    let Some(pb) = rd::<4>(bytes, pstart) else {
+    let Some(pb) = src.rd::<4>(pstart) else {
         return Err(ReadError::new(
             file,
             format!("byte {}", pstart + 1),
-            format!(
-                "parameter section (block {parameter_block}) starts past the end of the file ({} bytes)",
-                bytes.len()
-            ),
+            format!("parameter section (block {parameter_block}) starts past the end of the file ({} bytes)", src.len),
         ));
     };
     let Some(processor) = Processor::from_byte(pb[3]) else {
@@ -298,15 +343,15 @@ pub fn parse_header(bytes: &[u8], file: &str) -> Result<(C3dHeader, Processor), 
             format!("unknown processor type {}; expected 84 (Intel), 85 (DEC) or 86 (MIPS)", pb[3]),
         ));
     };
-    let word = |w: usize| -> u16 { rd::<2>(bytes, (w - 1) * 2).map_or(0, |b| processor.u16(b)) };
-    let float = |w: usize| -> f32 { rd::<4>(bytes, (w - 1) * 2).map_or(f32::NAN, |b| processor.f32(b)) };
+    let word = |w: usize| -> u16 { src.rd::<2>((w - 1) * 2).map_or(0, |b| processor.u16(b)) };
+    let float = |w: usize| -> f32 { src.rd::<4>((w - 1) * 2).map_or(f32::NAN, |b| processor.f32(b)) };
     let event_count = word(151);
     let n_events = usize::from(event_count).min(MAX_HEADER_EVENTS);
     let mut events = Vec::with_capacity(n_events);
     for i in 0..n_events {
         let time_s = f64::from(float(153 + 2 * i));
-        let display = bytes.get(376 + i).copied().unwrap_or(0);
-        let label = bytes.get(396 + 4 * i..400 + 4 * i).map(clean_text).unwrap_or_default();
+        let display = src.byte(376 + i).unwrap_or(0);
+        let label = src.get(396 + 4 * i, 400 + 4 * i).map(clean_text).unwrap_or_default();
         events.push(HeaderEvent { label, time_s, display });
     }
     let header = C3dHeader {
@@ -450,14 +495,14 @@ impl Group {
 
 /// Parses the parameter section starting at byte `pstart` (its 4-byte header first).
 fn parse_parameters(
-    bytes: &[u8],
+    src: &Src,
     processor: Processor,
     pstart: usize,
     file: &str,
     warnings: &mut Vec<String>,
 ) -> Result<Vec<Group>, ReadError> {
-    let len = bytes.len();
-    let nblocks = usize::from(bytes.get(pstart + 2).copied().unwrap_or(0));
+    let len = src.len;
+    let nblocks = usize::from(src.byte(pstart + 2).unwrap_or(0));
     let section_end = pstart.saturating_add(nblocks * BLOCK).min(len);
     let mut groups: Vec<Group> = Vec::new();
     let mut pending: Vec<(u8, Parameter)> = Vec::new();
@@ -469,8 +514,12 @@ fn parse_parameters(
         if p + 2 > section_end {
             break;
         }
-        let name_len_raw = bytes[p] as i8;
-        let gid = bytes[p + 1] as i8;
+        // Both bytes lie within the section (and the file); None only past a prefix.
+        let (Some(b0), Some(b1)) = (src.byte(p), src.byte(p + 1)) else {
+            break;
+        };
+        let name_len_raw = b0 as i8;
+        let gid = b1 as i8;
         if name_len_raw == 0 || gid == 0 {
             break; // end of the parameter section
         }
@@ -478,7 +527,7 @@ fn parse_parameters(
         let locked = name_len_raw < 0;
         let name_len = usize::from(name_len_raw.unsigned_abs());
         let name_at = p + 2;
-        let Some(name_bytes) = bytes.get(name_at..name_at + name_len) else {
+        let Some(name_bytes) = src.get(name_at, name_at + name_len) else {
             return Err(ReadError::new(file, at(p), "parameter record name runs past the end of the file"));
         };
         // Names are A-Z, 0-9 and _ by the standard; some writers use lower case and
@@ -493,7 +542,7 @@ fn parse_parameters(
         }
         let name: String = name_bytes.iter().map(|&c| char::from(c).to_ascii_uppercase()).collect();
         let off_at = name_at + name_len;
-        let Some(off_b) = rd::<2>(bytes, off_at) else {
+        let Some(off_b) = src.rd::<2>(off_at) else {
             return Err(ReadError::new(
                 file,
                 at(off_at),
@@ -519,7 +568,7 @@ fn parse_parameters(
         let body = off_at + 2;
         if gid < 0 {
             let id = gid.unsigned_abs();
-            let description = read_description(bytes, body, body_end, &name, warnings);
+            let description = read_description(src, body, body_end, &name, warnings);
             if let Some(g) = groups.iter_mut().find(|g| g.id == id) {
                 if g.name.is_empty() {
                     g.name = name.clone();
@@ -533,8 +582,7 @@ fn parse_parameters(
             }
         } else {
             let gid = gid.unsigned_abs();
-            if let Some(param) = read_parameter(bytes, processor, body, body_end, next, &name, locked, file, warnings)?
-            {
+            if let Some(param) = read_parameter(src, processor, body, body_end, next, &name, locked, file, warnings)? {
                 pending.push((gid, param));
             }
         }
@@ -589,22 +637,26 @@ fn parse_parameters(
 }
 
 /// Reads a description-length byte and the description at `at`, within `end`.
-fn read_description(bytes: &[u8], at: usize, end: usize, name: &str, warnings: &mut Vec<String>) -> String {
+fn read_description(src: &Src, at: usize, end: usize, name: &str, warnings: &mut Vec<String>) -> String {
     if at >= end {
         warnings.push(format!("record {name}: description-length byte missing"));
         return String::new();
     }
-    let n = usize::from(bytes[at]);
+    // `at` < `end` <= the file length: None only past a prefix.
+    let Some(n) = src.byte(at) else {
+        return String::new();
+    };
+    let n = usize::from(n);
     let stop = (at + 1 + n).min(end);
     if at + 1 + n > end {
         warnings.push(format!("record {name}: description runs past the record; truncated"));
     }
-    bytes.get(at + 1..stop).map(clean_text).unwrap_or_default()
+    src.get(at + 1, stop).map(clean_text).unwrap_or_default()
 }
 
 #[allow(clippy::too_many_arguments)]
 fn read_parameter(
-    bytes: &[u8],
+    src: &Src,
     processor: Processor,
     body: usize,
     body_end: usize,
@@ -615,13 +667,13 @@ fn read_parameter(
     warnings: &mut Vec<String>,
 ) -> Result<Option<Parameter>, ReadError> {
     let at = |o: usize| format!("byte {}", o + 1);
-    let (Some(&ty), Some(&ndims)) = (bytes.get(body), bytes.get(body + 1)) else {
+    let (Some(ty), Some(ndims)) = (src.byte(body), src.byte(body + 1)) else {
         return Err(ReadError::new(file, at(body), format!("parameter {name}: record ends before its data type")));
     };
     let ty = ty as i8;
     let ndims = usize::from(ndims);
     let dims_at = body + 2;
-    let Some(dims_b) = bytes.get(dims_at..dims_at + ndims) else {
+    let Some(dims_b) = src.get(dims_at, dims_at + ndims) else {
         return Err(ReadError::new(
             file,
             at(dims_at),
@@ -643,12 +695,15 @@ fn read_parameter(
     let data_len = count.and_then(|c| c.checked_mul(elem));
     let data_at = dims_at + ndims;
     let data_end = data_len.and_then(|l| data_at.checked_add(l));
-    let Some(data_end) = data_end.filter(|&e| e <= bytes.len()) else {
-        return Err(ReadError::new(
+    let too_big = || {
+        ReadError::new(
             file,
             at(data_at),
             format!("parameter {name}: dimensions {dims:?} need more data than the file holds"),
-        ));
+        )
+    };
+    let Some(data_end) = data_end.filter(|&e| e <= src.len) else {
+        return Err(too_big());
     };
     if let Some(n) = next
         && data_end > n
@@ -659,14 +714,17 @@ fn read_parameter(
             format!("parameter {name}: data ({dims:?} x {elem} bytes) run past the next record at byte {}", n + 1),
         ));
     }
-    let data = &bytes[data_at..data_end];
+    // Within the file (checked above): None only past a prefix.
+    let Some(data) = src.get(data_at, data_end) else {
+        return Err(too_big());
+    };
     let values = match ty {
         -1 => ParamValues::Char(data.to_vec()),
         1 => ParamValues::Byte(data.iter().map(|&b| b as i8).collect()),
         2 => ParamValues::Int(data.chunks_exact(2).map(|c| processor.i16([c[0], c[1]])).collect()),
         _ => ParamValues::Float(data.chunks_exact(4).map(|c| processor.f32([c[0], c[1], c[2], c[3]])).collect()),
     };
-    let description = read_description(bytes, data_end, body_end, name, warnings);
+    let description = read_description(src, data_end, body_end, name, warnings);
     Ok(Some(Parameter { name: name.to_string(), description, locked, dims, values }))
 }
 
@@ -857,10 +915,92 @@ fn two_words(p: &Parameter) -> Option<u32> {
 /// units and axes (see [`C3d::point_units`]), rates are in Hz, analog values are
 /// scaled to ANALOG:UNITS. Errors name the byte, header word or parameter.
 pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
-    let (header, processor) = parse_header(bytes, file)?;
+    let (mut c3d, layout) = parse_meta(&Src::whole(bytes), file)?;
+    let n = c3d.frames_stored;
+    for t in &mut c3d.points {
+        t.xyz.reserve_exact(n);
+        t.residual.reserve_exact(n);
+        t.cameras.reserve_exact(n);
+    }
+    let n_samples = n.saturating_mul(c3d.analog_samples_per_frame);
+    for a in &mut c3d.analog {
+        a.reserve_exact(n_samples);
+    }
+    // frames_stored x frame size fits the file (see parse_meta).
+    let data = n
+        .checked_mul(layout.frame_size)
+        .and_then(|l| c3d.data_start.checked_add(l))
+        .and_then(|end| bytes.get(c3d.data_start..end))
+        .unwrap_or(&[]);
+    layout.decode_frames(data, &mut c3d.points, &mut c3d.analog);
+    Ok(c3d)
+}
+
+/// How one frame record is laid out and decoded (shared by [`parse`] and [`C3dStream`]).
+#[derive(Debug, Clone)]
+struct FrameLayout {
+    processor: Processor,
+    storage: Storage,
+    /// |POINT:SCALE|.
+    scale_abs: f64,
+    /// Bytes of the point words of a frame.
+    point_bytes: usize,
+    /// Bytes of a frame (points, then analog).
+    frame_size: usize,
+    n_analog: usize,
+    analog_unsigned: bool,
+    analog_offset: Vec<f64>,
+    analog_scale: Vec<f64>,
+    /// ANALOG:GEN_SCALE as applied (1 when missing or not finite).
+    gen_used: f64,
+}
+
+impl FrameLayout {
+    /// Decodes whole frames from `data` (a multiple of the frame size; a partial frame
+    /// at the end is ignored), appending one sample per frame to each point track and
+    /// the frame's analog samples to the channels.
+    fn decode_frames(&self, data: &[u8], points: &mut [PointTrack], analog: &mut [Vec<f64>]) {
+        if self.frame_size == 0 {
+            return;
+        }
+        for frame in data.chunks_exact(self.frame_size) {
+            self.decode_frame(frame, points, analog);
+        }
+    }
+
+    fn decode_frame(&self, frame: &[u8], points: &mut [PointTrack], analog: &mut [Vec<f64>]) {
+        let (storage, processor) = (self.storage, self.processor);
+        let w = storage.word_bytes();
+        let Some((pdata, adata)) = frame.split_at_checked(self.point_bytes) else {
+            return;
+        };
+        for (track, word) in points.iter_mut().zip(pdata.chunks_exact(4 * w)) {
+            decode_point(track, word, storage, processor, self.scale_abs);
+        }
+        for (k, word) in adata.chunks_exact(w).enumerate() {
+            let ch = k % self.n_analog.max(1);
+            let raw = match storage {
+                Storage::Float => f64::from(processor.f32([word[0], word[1], word[2], word[3]])),
+                Storage::Int if self.analog_unsigned => f64::from(processor.u16([word[0], word[1]])),
+                Storage::Int => f64::from(processor.i16([word[0], word[1]])),
+            };
+            if let (Some(v), Some(o), Some(s)) =
+                (analog.get_mut(ch), self.analog_offset.get(ch), self.analog_scale.get(ch))
+            {
+                v.push((raw - o) * s * self.gen_used);
+            }
+        }
+    }
+}
+
+/// Header, parameters and everything derived from them: the [`C3d`] with one empty
+/// track per point and one empty vector per analog channel, and the frame layout.
+/// The data section is not read (only its size, from the file length).
+fn parse_meta(src: &Src, file: &str) -> Result<(C3d, FrameLayout), ReadError> {
+    let (header, processor) = header_from(src, file)?;
     let mut warnings = Vec::new();
     let pstart = (usize::from(header.parameter_block) - 1) * BLOCK;
-    let groups = parse_parameters(bytes, processor, pstart, file, &mut warnings)?;
+    let groups = parse_parameters(src, processor, pstart, file, &mut warnings)?;
     let gp = |g: &str, p: &str| find_param(&groups, g, p);
 
     // --- points: count, scale, storage, rate, units
@@ -975,7 +1115,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
 
     // --- data section
     let ds_param = gp("POINT", "DATA_START").and_then(Parameter::first_u16).filter(|&b| b > 0);
-    let valid_block = |b: u16| b > u16::from(header.parameter_block) && (usize::from(b) - 1) * BLOCK <= bytes.len();
+    let valid_block = |b: u16| b > u16::from(header.parameter_block) && (usize::from(b) - 1) * BLOCK <= src.len;
     let data_block = match ds_param {
         Some(b) if valid_block(b) => {
             if b != header.data_start_block {
@@ -1010,10 +1150,10 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
     let (data_start, frames_stored) = match data_block {
         Some(b) => {
             let off = (usize::from(b) - 1) * BLOCK;
-            let avail = bytes.len() - off;
+            let avail = src.len - off;
             // Without point or analog words a frame takes no bytes: the count is then
             // capped by the input size so that nothing downstream sizes on a bare header value.
-            let n = avail.checked_div(frame_size).map_or(frames_declared.min(bytes.len()), |k| frames_declared.min(k));
+            let n = avail.checked_div(frame_size).map_or(frames_declared.min(src.len), |k| frames_declared.min(k));
             (off, n)
         }
         None => {
@@ -1027,7 +1167,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
                     ),
                 ));
             }
-            (bytes.len(), 0)
+            (src.len, 0)
         }
     };
     if frames_stored < frames_declared {
@@ -1067,36 +1207,20 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
     let mut analog_units = string_series(&groups, "ANALOG", "UNITS").unwrap_or_default();
     analog_units.truncate(n_analog);
 
-    // --- decode the data
-    let data = bytes.get(data_start..data_start + frames_stored * frame_size).unwrap_or(&[]);
-    let mut points: Vec<PointTrack> = (0..n_points)
-        .map(|_| PointTrack {
-            xyz: Vec::with_capacity(frames_stored),
-            residual: Vec::with_capacity(frames_stored),
-            cameras: Vec::with_capacity(frames_stored),
-        })
-        .collect();
-    let n_samples = frames_stored * spf;
-    let mut analog: Vec<Vec<f64>> = (0..n_analog).map(|_| Vec::with_capacity(n_samples)).collect();
-    if frame_size > 0 {
-        for frame in data.chunks_exact(frame_size) {
-            let (pdata, adata) = frame.split_at(point_bytes);
-            for (track, word) in points.iter_mut().zip(pdata.chunks_exact(4 * w)) {
-                decode_point(track, word, storage, processor, scale_abs);
-            }
-            for (k, word) in adata.chunks_exact(w).enumerate() {
-                let ch = k % n_analog.max(1);
-                let raw = match storage {
-                    Storage::Float => f64::from(processor.f32([word[0], word[1], word[2], word[3]])),
-                    Storage::Int if analog_unsigned => f64::from(processor.u16([word[0], word[1]])),
-                    Storage::Int => f64::from(processor.i16([word[0], word[1]])),
-                };
-                if let Some(v) = analog.get_mut(ch) {
-                    v.push((raw - analog_offset[ch]) * analog_scale[ch] * gen_used);
-                }
-            }
-        }
-    }
+    let points: Vec<PointTrack> = (0..n_points).map(|_| PointTrack::default()).collect();
+    let analog: Vec<Vec<f64>> = (0..n_analog).map(|_| Vec::new()).collect();
+    let layout = FrameLayout {
+        processor,
+        storage,
+        scale_abs,
+        point_bytes,
+        frame_size,
+        n_analog,
+        analog_unsigned,
+        analog_offset: analog_offset.clone(),
+        analog_scale: analog_scale.clone(),
+        gen_used,
+    };
 
     // --- events
     let has_event_group = groups.iter().any(|g| g.name == "EVENT");
@@ -1117,7 +1241,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
         }
     });
 
-    Ok(C3d {
+    let c3d = C3d {
         header,
         processor,
         storage,
@@ -1148,7 +1272,8 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<C3d, ReadError> {
         has_event_group,
         force_platforms,
         warnings,
-    })
+    };
+    Ok((c3d, layout))
 }
 
 /// Decodes one point sample (4 words) and appends it to `track`.
@@ -1291,11 +1416,36 @@ pub fn to_recording(c3d: &C3d, file: &str, axes: Option<AxisMap>) -> Recording {
 }
 
 /// As [`to_recording`], consuming the parsed file (no copy of the samples).
-pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording {
-    let rate = c3d.point_rate;
-    let start_s = if rate > 0.0 { f64::from(c3d.first_frame.max(1) - 1) / rate } else { 0.0 };
+pub fn into_recording(mut c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording {
+    let conv = point_conversion(&c3d, axes);
     let n = c3d.frames_stored;
+    let mut n_invalid = 0usize;
+    let mut xyz = Vec::with_capacity(c3d.points.len());
+    for track in &mut c3d.points {
+        let (mut v, k) = convert_track(std::mem::take(track), &conv);
+        v.truncate(n);
+        n_invalid += k;
+        xyz.push(v);
+    }
+    let analog_len = c3d.analog.first().map_or(0, Vec::len);
+    let mut rec = recording_shell(&c3d, file, &conv, n_invalid, analog_len);
+    put_samples(&mut rec.streams, xyz, std::mem::take(&mut c3d.analog));
+    rec
+}
 
+/// How point coordinates are converted to m and the ISB frame, with the notes that say so.
+#[derive(Debug, Clone)]
+struct PointConversion {
+    factor: f64,
+    unit_note: String,
+    /// POINT:UNITS, or "mm" when missing.
+    source_unit: String,
+    map: AxisMap,
+    axis_note: String,
+}
+
+/// The unit factor (POINT:UNITS) and the axis map (`axes`, else POINT:X_SCREEN/Y_SCREEN).
+fn point_conversion(c3d: &C3d, axes: Option<AxisMap>) -> PointConversion {
     // Units.
     let (factor, unit_note) = match c3d.point_units.as_deref() {
         Some(u) => match unit_to_m(u) {
@@ -1345,6 +1495,55 @@ pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording 
         }
     };
 
+    PointConversion { factor, unit_note, source_unit, map, axis_note }
+}
+
+/// Whether a decoded point sample is valid: 4th word >= 0 and finite coordinates.
+fn sample_valid(residual: Option<&f32>, p: &[f64; 3]) -> bool {
+    residual.is_some_and(|&r| r >= 0.0) && p.iter().all(|c| c.is_finite())
+}
+
+/// One track's samples in m and the ISB frame, NaN where invalid, and the number of invalid samples.
+fn convert_track(track: PointTrack, conv: &PointConversion) -> (Vec<[f64; 3]>, usize) {
+    let (factor, map) = (conv.factor, conv.map);
+    let mut n_invalid = 0usize;
+    let mut xyz = track.xyz;
+    for (i, p) in xyz.iter_mut().enumerate() {
+        if sample_valid(track.residual.get(i), p) {
+            *p = map.apply([p[0] * factor, p[1] * factor, p[2] * factor]);
+        } else {
+            n_invalid += 1;
+            *p = [f64::NAN; 3];
+        }
+    }
+    (xyz, n_invalid)
+}
+
+/// Moves converted samples into the channels of `streams` ("markers", then "analog"
+/// when present); analog channels are padded with NaN to the stream length.
+fn put_samples(streams: &mut [TimeSeries], xyz: Vec<Vec<[f64; 3]>>, analog: Vec<Vec<f64>>) {
+    if let Some(m) = streams.first_mut() {
+        for (ch, v) in m.channels.iter_mut().zip(xyz) {
+            ch.samples = Samples::Point(v);
+        }
+    }
+    if let Some(a) = streams.get_mut(1) {
+        let len = a.len;
+        for (ch, mut v) in a.channels.iter_mut().zip(analog) {
+            v.resize(len, f64::NAN);
+            ch.samples = Samples::Scalar(v);
+        }
+    }
+}
+
+/// The [`Recording`] of `c3d` without samples: facts, provenance, events, meta and the
+/// channels (names, kinds, units) with empty samples; "markers" has `frames_stored`
+/// samples and "analog" `analog_len`. `n_invalid` is the number of invalid point samples.
+fn recording_shell(c3d: &C3d, file: &str, conv: &PointConversion, n_invalid: usize, analog_len: usize) -> Recording {
+    let rate = c3d.point_rate;
+    let start_s = if rate > 0.0 { f64::from(c3d.first_frame.max(1) - 1) / rate } else { 0.0 };
+    let n = c3d.frames_stored;
+    let PointConversion { factor, unit_note, source_unit, map, axis_note } = conv.clone();
     let n_points = c3d.points.len();
     let n_analog = c3d.analog.len();
     let mut facts: Vec<(String, String)> = Vec::new();
@@ -1404,20 +1603,9 @@ pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording 
     markers.provenance.push(source_line.clone());
     markers.provenance.push(unit_note);
     markers.provenance.push(axis_note);
-    let mut n_invalid = 0usize;
-    for (track, name) in c3d.points.into_iter().zip(names) {
-        let mut xyz = track.xyz;
-        for (i, p) in xyz.iter_mut().enumerate() {
-            let valid = track.residual.get(i).is_some_and(|&r| r >= 0.0) && p.iter().all(|c| c.is_finite());
-            if valid {
-                *p = map.apply([p[0] * factor, p[1] * factor, p[2] * factor]);
-            } else {
-                n_invalid += 1;
-                *p = [f64::NAN; 3];
-            }
-        }
-        xyz.truncate(n);
-        markers.push(Channel::point(name, ChannelKind::Marker, "m", &source_unit, xyz));
+    // Channels are added without samples (TimeSeries::push checks lengths).
+    for name in names {
+        markers.channels.push(Channel::point(name, ChannelKind::Marker, "m", &source_unit, Vec::new()));
     }
     markers.provenance.push(format!(
         "invalid samples (4th word < 0 or non-finite coordinates) set to NaN: {n_invalid} of {}",
@@ -1446,8 +1634,7 @@ pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording 
 
     let mut streams = vec![markers];
     if n_analog > 0 {
-        let len = c3d.analog.first().map_or(0, Vec::len);
-        let mut analog = TimeSeries::new("analog", c3d.analog_rate, start_s, len);
+        let mut analog = TimeSeries::new("analog", c3d.analog_rate, start_s, analog_len);
         analog.provenance.push(source_line);
         analog.provenance.push(format!(
             "analog: {n_analog} channels at {} Hz ({} per frame), value = (raw - OFFSET) x SCALE x GEN_SCALE ({}), units as in ANALOG:UNITS",
@@ -1459,11 +1646,9 @@ pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording 
         if arenamed > 0 {
             analog.provenance.push(format!("{arenamed} analog labels missing or duplicated; renamed"));
         }
-        for (i, (v, name)) in c3d.analog.into_iter().zip(anames).enumerate() {
+        for (i, name) in anames.into_iter().enumerate() {
             let unit = c3d.analog_units.get(i).map(|u| u.trim().to_string()).unwrap_or_default();
-            let mut v = v;
-            v.resize(len, f64::NAN);
-            analog.push(Channel::scalar(name, ChannelKind::Analog, &unit, &unit, v));
+            analog.channels.push(Channel::scalar(name, ChannelKind::Analog, &unit, &unit, Vec::new()));
         }
         analog.meta.insert("source_format".into(), "C3D".into());
         streams.push(analog);
@@ -1474,6 +1659,261 @@ pub fn into_recording(c3d: C3d, file: &str, axes: Option<AxisMap>) -> Recording 
 /// Parses a C3D file and converts it (see [`parse`] and [`to_recording`]); points in m, ISB frame.
 pub fn read(bytes: &[u8], file: &str, axes: Option<AxisMap>) -> Result<Recording, ReadError> {
     Ok(into_recording(parse(bytes, file)?, file, axes))
+}
+
+// ---------------------------------------------------------------------------
+// Streaming reader
+// ---------------------------------------------------------------------------
+
+/// A seekable byte source for [`C3dStream`] (any `Read + Seek + Send`: a file, a cursor).
+pub trait ReadSeek: Read + Seek + Send {}
+
+impl<T: Read + Seek + Send + ?Sized> ReadSeek for T {}
+
+/// Bytes of the file loaded first to parse the header and parameters; more is loaded
+/// when the parameter records reach further.
+const INITIAL_PREFIX: usize = 16 * 1024;
+/// Largest read of frame data at once, in bytes (at least one frame is read).
+const READ_CHUNK: usize = 1 << 20;
+
+/// The stream layout of the blocks for one axis choice: the channels of the
+/// [`recording_header`](C3dStream::recording_header) streams, without samples.
+struct BlockTemplate {
+    axes: Option<AxisMap>,
+    conv: PointConversion,
+    streams: Vec<TimeSeries>,
+}
+
+/// Reads a C3D file from disk block by block: the header and parameter section first,
+/// then frames on demand, so memory is bounded by the block size, not the file size.
+///
+/// The header, parameters and the samples it gives are exactly those of [`parse`] /
+/// [`read`] (the same parsing and decoding code). Opening also reads the data section
+/// once, without keeping it, to count the invalid point samples that the recording's
+/// provenance reports. A file cut inside a frame ends at the last complete frame.
+pub struct C3dStream {
+    reader: BufReader<Box<dyn ReadSeek>>,
+    file: String,
+    /// Everything [`parse`] gives, with empty point tracks and analog channels.
+    meta: C3d,
+    layout: FrameLayout,
+    /// Index (0-based, among the stored frames) of the next frame to decode.
+    next_frame: usize,
+    /// Invalid point samples in the whole file.
+    n_invalid: usize,
+    /// Raw frame bytes of the current read.
+    buf: Vec<u8>,
+    template: Option<BlockTemplate>,
+}
+
+impl C3dStream {
+    /// Opens a C3D file: reads the header and parameter section (see [`parse`]) and
+    /// scans the data once (see [`C3dStream`]). Errors name the file and the byte,
+    /// header word, parameter or frame.
+    pub fn open(path: &std::path::Path) -> Result<C3dStream, ReadError> {
+        let file = path.display().to_string();
+        let f = std::fs::File::open(path).map_err(|e| ReadError::new(&file, "", format!("cannot open: {e}")))?;
+        let len = f.metadata().map_err(|e| ReadError::new(&file, "", format!("cannot read its size: {e}")))?.len();
+        C3dStream::from_reader(Box::new(f), &file, len)
+    }
+
+    /// As [`C3dStream::open`], over any seekable source holding `file_len` bytes (named
+    /// `file` in errors). Reading starts at byte 0 whatever the source's position.
+    pub fn from_reader(r: Box<dyn ReadSeek>, file: &str, file_len: u64) -> Result<C3dStream, ReadError> {
+        let len = usize::try_from(file_len)
+            .map_err(|_| ReadError::new(file, "", format!("file of {file_len} bytes is too large to address")))?;
+        let mut reader = BufReader::new(r);
+        seek_to(&mut reader, 0, file, "byte 1")?;
+        // Parse the header and parameters from a prefix of the file, loading more while
+        // a read falls past it (see Src): the result is that of the whole file.
+        let mut prefix: Vec<u8> = Vec::new();
+        let mut want = len.min(INITIAL_PREFIX);
+        let (meta, layout) = loop {
+            load_prefix(&mut reader, &mut prefix, want, file)?;
+            let src = Src::prefix(&prefix, len);
+            let res = parse_meta(&src, file);
+            if src.short() {
+                want = src.want_len();
+                continue;
+            }
+            break res?;
+        };
+        drop(prefix);
+        let mut s = C3dStream {
+            reader,
+            file: file.to_string(),
+            meta,
+            layout,
+            next_frame: 0,
+            n_invalid: 0,
+            buf: Vec::new(),
+            template: None,
+        };
+        s.n_invalid = s.count_invalid()?;
+        Ok(s)
+    }
+
+    /// The metadata: everything [`parse`] gives (header, parameters, counts, rates in Hz,
+    /// analog scaling, events, warnings), with one empty track per point and one empty
+    /// vector per analog channel; `frames_stored` = the frames that fit in the file.
+    pub fn meta(&self) -> &C3d {
+        &self.meta
+    }
+
+    /// Frames not yet returned by [`C3dStream::next_block`].
+    pub fn frames_left(&self) -> usize {
+        self.meta.frames_stored - self.next_frame
+    }
+
+    /// What [`to_recording`] returns for the whole file (facts, provenance, events, meta,
+    /// frame, channel names/kinds/units; points in m, ISB frame) with every channel's
+    /// samples empty and each stream's `len` = its total sample count.
+    pub fn recording_header(&self, axes: Option<AxisMap>) -> Recording {
+        let conv = point_conversion(&self.meta, axes);
+        recording_shell(&self.meta, &self.file, &conv, self.n_invalid, self.analog_len(self.meta.frames_stored))
+    }
+
+    /// Decodes the next `max_frames` frames (fewer at the end; 0 is read as 1) and returns
+    /// them converted exactly as [`to_recording`] converts: stream "markers" (m, ISB frame
+    /// or `axes`, NaN for invalid samples) and, when the file has analog channels,
+    /// "analog" (ANALOG:UNITS), each with `start_s` = time in s of the block's first
+    /// sample and `len` = the samples in the block. The streams carry rate, frame and
+    /// channel names/kinds/units; events, provenance and meta are left empty (they are
+    /// in [`C3dStream::recording_header`]). Returns Ok(None) after the last stored frame.
+    /// Errors (a read failing) name the file, frame and byte.
+    pub fn next_block(
+        &mut self,
+        max_frames: usize,
+        axes: Option<AxisMap>,
+    ) -> Result<Option<Vec<TimeSeries>>, ReadError> {
+        let left = self.frames_left();
+        if left == 0 {
+            return Ok(None);
+        }
+        let n = max_frames.max(1).min(left);
+        if self.template.as_ref().is_none_or(|t| t.axes != axes) {
+            let conv = point_conversion(&self.meta, axes);
+            let mut streams = recording_shell(&self.meta, &self.file, &conv, 0, 0).streams;
+            for s in &mut streams {
+                s.events.clear();
+                s.provenance.clear();
+                s.meta.clear();
+            }
+            self.template = Some(BlockTemplate { axes, conv, streams });
+        }
+        let mut points: Vec<PointTrack> = (0..self.meta.points.len())
+            .map(|_| PointTrack {
+                xyz: Vec::with_capacity(n),
+                residual: Vec::with_capacity(n),
+                cameras: Vec::with_capacity(n),
+            })
+            .collect();
+        let analog_len = self.analog_len(n);
+        let mut analog: Vec<Vec<f64>> = (0..self.meta.analog.len()).map(|_| Vec::with_capacity(analog_len)).collect();
+        let first = self.next_frame;
+        self.read_frames(first, n, |layout, data| layout.decode_frames(data, &mut points, &mut analog))?;
+        self.next_frame += n;
+
+        let Some(t) = self.template.as_ref() else {
+            return Ok(None); // set above
+        };
+        let xyz: Vec<Vec<[f64; 3]>> = points.into_iter().map(|p| convert_track(p, &t.conv).0).collect();
+        let mut streams = t.streams.clone();
+        for s in &mut streams {
+            let (i0, len) = if s.name == "analog" { (self.analog_len(first), analog_len) } else { (first, n) };
+            s.start_s = if i0 == 0 { s.start_s } else { s.time(i0) };
+            s.len = len;
+        }
+        put_samples(&mut streams, xyz, analog);
+        Ok(Some(streams))
+    }
+
+    /// Analog samples per channel in `frames` frames.
+    fn analog_len(&self, frames: usize) -> usize {
+        if self.meta.analog.is_empty() { 0 } else { frames.saturating_mul(self.meta.analog_samples_per_frame) }
+    }
+
+    /// Reads stored frames `first..first + count` in chunks of at most READ_CHUNK bytes,
+    /// handing each chunk (whole frames) to `f`.
+    fn read_frames(
+        &mut self,
+        first: usize,
+        count: usize,
+        mut f: impl FnMut(&FrameLayout, &[u8]),
+    ) -> Result<(), ReadError> {
+        let fs = self.layout.frame_size;
+        if fs == 0 || count == 0 {
+            return Ok(());
+        }
+        // Stored frames fit the file, so these offsets do too.
+        let pos = self.meta.data_start + first * fs;
+        let first_no = u64::from(self.meta.first_frame) + first as u64;
+        seek_to(&mut self.reader, pos as u64, &self.file, &format!("frame {first_no} (byte {})", pos + 1))?;
+        let per_read = (READ_CHUNK / fs).max(1);
+        let mut done = 0;
+        while done < count {
+            let k = per_read.min(count - done);
+            self.buf.resize(k * fs, 0);
+            if let Err(e) = self.reader.read_exact(&mut self.buf) {
+                let at = pos + done * fs;
+                return Err(ReadError::new(
+                    &self.file,
+                    format!("frame {} (byte {})", first_no + done as u64, at + 1),
+                    format!("cannot read {k} frames of {fs} bytes: {e}"),
+                ));
+            }
+            f(&self.layout, &self.buf);
+            done += k;
+        }
+        Ok(())
+    }
+
+    /// Number of invalid point samples in the stored frames (one pass over the data).
+    fn count_invalid(&mut self) -> Result<usize, ReadError> {
+        let n_points = self.meta.points.len();
+        if n_points == 0 {
+            return Ok(0);
+        }
+        let mut tracks: Vec<PointTrack> = vec![PointTrack::default(); n_points];
+        let mut n_invalid = 0usize;
+        self.read_frames(0, self.meta.frames_stored, |layout, data| {
+            layout.decode_frames(data, &mut tracks, &mut []);
+            for t in &mut tracks {
+                n_invalid += t.xyz.iter().enumerate().filter(|&(i, p)| !sample_valid(t.residual.get(i), p)).count();
+                t.xyz.clear();
+                t.residual.clear();
+                t.cameras.clear();
+            }
+        })?;
+        Ok(n_invalid)
+    }
+}
+
+fn seek_to(r: &mut BufReader<Box<dyn ReadSeek>>, pos: u64, file: &str, at: &str) -> Result<(), ReadError> {
+    r.seek(SeekFrom::Start(pos)).map(|_| ()).map_err(|e| ReadError::new(file, at, format!("cannot seek: {e}")))
+}
+
+/// Extends `prefix` (the file's first bytes, read in order) to `want` bytes.
+fn load_prefix(
+    r: &mut BufReader<Box<dyn ReadSeek>>,
+    prefix: &mut Vec<u8>,
+    want: usize,
+    file: &str,
+) -> Result<(), ReadError> {
+    let have = prefix.len();
+    if want <= have {
+        return Ok(());
+    }
+    let got = r.by_ref().take((want - have) as u64).read_to_end(prefix);
+    match got {
+        Ok(_) if prefix.len() == want => Ok(()),
+        Ok(_) => Err(ReadError::new(
+            file,
+            format!("byte {}", prefix.len() + 1),
+            format!("file ends at byte {} but its length was given as more", prefix.len()),
+        )),
+        Err(e) => Err(ReadError::new(file, format!("byte {}", prefix.len() + 1), format!("cannot read: {e}"))),
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -2407,5 +2847,286 @@ mod tests {
         let m = r.stream("markers").unwrap();
         assert!(m.provenance.iter().any(|l| l.contains("x 1")));
         assert!((m.duration_s() - 699.0 / c.point_rate).abs() < 1e-9);
+    }
+
+    // ---- streaming reader ----
+
+    fn stream_of(bytes: &[u8], name: &str) -> Result<C3dStream, ReadError> {
+        C3dStream::from_reader(Box::new(std::io::Cursor::new(bytes.to_vec())), name, bytes.len() as u64)
+    }
+
+    /// Bit patterns of every sample, per stream and channel (NaN == NaN).
+    fn sample_bits(streams: &[TimeSeries]) -> Vec<Vec<Vec<u64>>> {
+        streams
+            .iter()
+            .map(|s| {
+                s.channels
+                    .iter()
+                    .map(|c| match &c.samples {
+                        Samples::Point(v) => v.iter().flatten().map(|x| x.to_bits()).collect(),
+                        Samples::Scalar(v) => v.iter().map(|x| x.to_bits()).collect(),
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn without_samples(r: &Recording) -> Recording {
+        let mut r = r.clone();
+        for s in &mut r.streams {
+            for c in &mut s.channels {
+                c.samples = match c.samples {
+                    Samples::Point(_) => Samples::Point(Vec::new()),
+                    Samples::Scalar(_) => Samples::Scalar(Vec::new()),
+                };
+            }
+        }
+        r
+    }
+
+    /// Streams `bytes` with blocks of 1, 7 and 1000 frames and checks the result against
+    /// `read`: header = recording without samples, blocks = its samples, bit for bit.
+    fn check_stream_matches_read(bytes: &[u8], name: &str, axes: Option<AxisMap>) {
+        let want = read(bytes, name, axes).unwrap();
+        let parsed = parse(bytes, name).unwrap();
+        let want_bits = sample_bits(&want.streams);
+        let header = stream_of(bytes, name).unwrap().recording_header(axes);
+        assert_eq!(format!("{:?}", without_samples(&want)), format!("{header:?}"), "{name}: header");
+        for bs in [1, 7, 1000] {
+            let mut s = stream_of(bytes, name).unwrap();
+            let mut meta = parsed.clone();
+            meta.points.iter_mut().for_each(|t| *t = PointTrack::default());
+            meta.analog.iter_mut().for_each(Vec::clear);
+            assert_eq!(format!("{:?}", s.meta()), format!("{meta:?}"), "{name}: meta");
+            let mut got: Vec<Vec<Vec<u64>>> = want_bits.iter().map(|s| vec![Vec::new(); s.len()]).collect();
+            let mut at = vec![0usize; want.streams.len()];
+            let mut blocks = 0;
+            while let Some(block) = s.next_block(bs, axes).unwrap() {
+                blocks += 1;
+                assert_eq!(block.len(), want.streams.len(), "{name}: streams");
+                for (k, (b, w)) in block.iter().zip(&want.streams).enumerate() {
+                    assert_eq!((&b.name, b.rate_hz.to_bits(), &b.frame), (&w.name, w.rate_hz.to_bits(), &w.frame));
+                    let t0 = if at[k] == 0 { w.start_s } else { w.time(at[k]) };
+                    assert_eq!(b.start_s.to_bits(), t0.to_bits(), "{name}: {} start at {}", b.name, at[k]);
+                    assert!(b.events.is_empty() && b.provenance.is_empty() && b.meta.is_empty());
+                    assert_eq!(b.channels.len(), w.channels.len());
+                    for (bc, wc) in b.channels.iter().zip(&w.channels) {
+                        assert_eq!(
+                            (&bc.name, bc.kind, &bc.unit, &bc.source_unit),
+                            (&wc.name, wc.kind, &wc.unit, &wc.source_unit)
+                        );
+                        assert_eq!(bc.samples.len(), b.len);
+                    }
+                    at[k] += b.len;
+                }
+                for (g, b) in got.iter_mut().zip(sample_bits(&block)) {
+                    for (gc, bc) in g.iter_mut().zip(b) {
+                        gc.extend(bc);
+                    }
+                }
+            }
+            assert_eq!(blocks, parsed.frames_stored.div_ceil(bs), "{name}: blocks of {bs}");
+            assert!(s.next_block(bs, axes).unwrap().is_none());
+            assert_eq!(at, want.streams.iter().map(|w| w.len).collect::<Vec<_>>(), "{name}: lengths");
+            assert!(got == want_bits, "{name}: samples with blocks of {bs}");
+        }
+    }
+
+    fn shared_path(rel: &str) -> String {
+        format!("{}/../shared/{rel}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    #[test]
+    fn stream_matches_read_on_the_conformance_corpus() {
+        let root = shared_path("conformance/files");
+        let mut stack = vec![std::path::PathBuf::from(&root)];
+        let mut checked = 0;
+        while let Some(dir) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&dir) else {
+                continue;
+            };
+            for e in entries.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                    continue;
+                }
+                if !p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")) {
+                    continue;
+                }
+                let bytes = std::fs::read(&p).unwrap();
+                let name = p.display().to_string();
+                match parse(&bytes, &name) {
+                    Ok(_) => {
+                        check_stream_matches_read(&bytes, &name, None);
+                        checked += 1;
+                    }
+                    // The stream refuses what parse refuses, with the same error.
+                    Err(e) => assert_eq!(stream_of(&bytes, &name).err(), Some(e), "{name}"),
+                }
+            }
+        }
+        if std::path::Path::new(&root).is_dir() {
+            assert!(checked > 0, "no readable C3D files under {root}");
+        } else {
+            eprintln!("skipped: {root} not present");
+        }
+    }
+
+    #[test]
+    fn stream_matches_read_on_the_racing_file() {
+        let path = shared_path("data/kineticstoolkit/kinematics_racing_full.c3d");
+        let Ok(bytes) = std::fs::read(&path) else {
+            eprintln!("skipped: {path} not present");
+            return;
+        };
+        check_stream_matches_read(&bytes, &path, None);
+        let z_up = AxisMap::from_forward_up((0, 1.0), (2, 1.0));
+        check_stream_matches_read(&bytes, &path, z_up);
+        // From disk too.
+        let mut s = C3dStream::open(std::path::Path::new(&path)).unwrap();
+        assert_eq!((s.meta().frames_stored, s.meta().point_count()), (700, 46));
+        let b = s.next_block(700, None).unwrap().unwrap();
+        assert_eq!(sample_bits(&b), sample_bits(&read(&bytes, &path, None).unwrap().streams));
+    }
+
+    #[test]
+    fn stream_matches_read_on_written_files() {
+        // Longer than 65535 frames: header last frame 65535, TRIAL start/end fields.
+        let n = 70_000;
+        let mut spec = C3dWriteSpec::new(vec!["A".into(), "B".into(), "C".into()], 240.0, n);
+        spec.first_frame = 5;
+        let mut w = C3dWriter::new(Vec::new(), &spec).unwrap();
+        for i in 0..n {
+            let b = if i % 97 == 3 { [f64::NAN; 3] } else { [1.0, -(i as f64), 0.5] };
+            w.write_frame(&[[i as f64 * 0.25, 2.0, -3.0], b, [0.0, 0.0, i as f64]], &[]).unwrap();
+        }
+        let long = w.finish().unwrap();
+        let c = parse(&long, "long.c3d").unwrap();
+        assert_eq!((c.header.last_frame, c.frames_stored, c.first_frame), (65535, n, 5));
+        check_stream_matches_read(&long, "long.c3d", None);
+        let mut s = stream_of(&long, "long.c3d").unwrap();
+        let prov = &s.recording_header(None).streams[0].provenance;
+        // Frames 3, 100, ... of point B are invalid: ceil((70000 - 3) / 97).
+        let n_bad = (n - 3).div_ceil(97);
+        assert!(prov.iter().any(|l| l.ends_with(&format!("set to NaN: {n_bad} of {}", 3 * n))), "{prov:?}");
+        // The last frame, in m (mm written) and ISB (+X, +Y screen axes: identity).
+        let mut last = None;
+        while let Some(b) = s.next_block(32_768, None).unwrap() {
+            last = Some(b);
+        }
+        let last = last.unwrap();
+        let m = &last[0];
+        assert_eq!((m.len, m.start_s), (n - 2 * 32_768, (4 + 2 * 32_768) as f64 / 240.0));
+        let Samples::Point(c_pts) = &m.channels[2].samples else { unreachable!() };
+        assert_eq!(c_pts[m.len - 1], [0.0, 0.0, (n - 1) as f64 * 0.001]);
+
+        // Analog channels (4 samples per frame) and events; cut inside the last frame.
+        let mut spec = C3dWriteSpec::new(vec!["M1".into(), "M2".into()], 240.0, 600);
+        spec.analog_labels = vec!["Fx".into(), "Fy".into(), "Fz".into()];
+        spec.analog_units = vec!["N".into(), "N".into(), "N".into()];
+        spec.analog_samples_per_frame = 4;
+        spec.events = vec![C3dEvent { label: "Push".into(), context: Some("Right".into()), time_s: 1.25 }];
+        let pts: Vec<Vec<[f64; 3]>> = (0..2)
+            .map(|k| {
+                (0..600).map(|i| if (i + k) % 50 == 0 { [f64::NAN; 3] } else { [i as f64, k as f64, 1.0] }).collect()
+            })
+            .collect();
+        let an: Vec<Vec<f64>> = (0..3).map(|c| (0..2400).map(|i| (i * (c + 1)) as f64 * 0.5).collect()).collect();
+        let with_analog = write_c3d(&spec, &pts, &an).unwrap();
+        check_stream_matches_read(&with_analog, "analog.c3d", None);
+        let c = parse(&with_analog, "analog.c3d").unwrap();
+        let cut = &with_analog[..c.data_start + 599 * (2 * 16 + 12 * 4) + 10];
+        assert_eq!(parse(cut, "cut.c3d").unwrap().frames_stored, 599);
+        check_stream_matches_read(cut, "cut.c3d", None);
+
+        // A parameter section larger than the first read (long labels, 2 000 points).
+        let labels: Vec<String> = (0..2000).map(|i| format!("a_rather_long_marker_label_{i:04}")).collect();
+        let spec = C3dWriteSpec::new(labels, 100.0, 3);
+        let pts = vec![vec![[1.0, 2.0, 3.0]; 3]; 2000];
+        let big = write_c3d(&spec, &pts, &[]).unwrap();
+        assert!(parse(&big, "big.c3d").unwrap().data_start > 4 * INITIAL_PREFIX);
+        check_stream_matches_read(&big, "big.c3d", None);
+    }
+
+    #[test]
+    fn stream_blocks_have_known_values_and_times() {
+        // int_file: 50 Hz, 2 points x 3 frames, 1 analog channel at 2 samples per frame.
+        let f = int_file(Processor::Mips);
+        let mut s = stream_of(&f, "t.c3d").unwrap();
+        assert_eq!((s.meta().frames_stored, s.meta().point_count(), s.meta().analog_count()), (3, 2, 1));
+        assert_eq!(s.meta().points[0].xyz.len() + s.meta().analog[0].len(), 0);
+        let h = s.recording_header(None);
+        assert_eq!((h.streams[0].len, h.streams[1].len), (3, 6));
+        assert!(h.streams.iter().all(|t| t.channels.iter().all(|c| c.samples.is_empty())));
+        let b1 = s.next_block(2, None).unwrap().unwrap();
+        let b2 = s.next_block(2, None).unwrap().unwrap();
+        assert!(s.next_block(2, None).unwrap().is_none());
+        assert_eq!((b1[0].len, b1[1].len, b2[0].len, b2[1].len), (2, 4, 1, 2));
+        assert_eq!((b2[0].start_s, b2[1].start_s), (2.0 / 50.0, 4.0 / 100.0));
+        // Frame 3 of L1: raw (20, 20, -30) x 0.5 mm, +X forward / +Z up -> ISB (X, Z, -Y), m.
+        let Samples::Point(l1) = &b2[0].channels[0].samples else { unreachable!() };
+        assert_eq!(l1[0], [0.010, -0.015, -0.010]);
+        // Point 2 is invalid in frame 2.
+        let Samples::Point(r2) = &b1[0].channels[1].samples else { unreachable!() };
+        assert!(r2[1][0].is_nan() && r2[0][0].is_finite());
+        // Analog sample (f, s) = (100 f + s) x 0.01 x 2.
+        let Samples::Scalar(a) = &b2[1].channels[0].samples else { unreachable!() };
+        assert!((a[1] - 201.0 * 0.01f32 as f64 * 2.0).abs() < 1e-9, "{a:?}");
+        // max_frames 0 is read as 1.
+        let mut s = stream_of(&f, "t.c3d").unwrap();
+        assert_eq!(s.next_block(0, None).unwrap().unwrap()[0].len, 1);
+        assert_eq!(s.frames_left(), 2);
+    }
+
+    #[test]
+    fn stream_errors_name_the_file_and_place() {
+        let mut spec = C3dWriteSpec::new(vec!["M".into()], 100.0, 3000);
+        spec.point_units = "m".into();
+        let f = write_c3d(&spec, &[vec![[0.0; 3]; 3000]], &[]).unwrap();
+        let ds = parse(&f, "e.c3d").unwrap().data_start;
+        // The source holds fewer bytes than the length given: the data scan fails at a frame
+        // (past the first read of the file).
+        let short = &f[..ds + 2000 * 16 + 3];
+        assert!(short.len() > INITIAL_PREFIX);
+        let r = C3dStream::from_reader(Box::new(std::io::Cursor::new(short.to_vec())), "e.c3d", f.len() as u64);
+        let e = r.err().unwrap();
+        assert_eq!(e.file, "e.c3d");
+        assert!(e.at.starts_with("frame ") && e.at.contains("(byte ") && e.message.contains("cannot read"), "{e}");
+        // ... or inside the parameter section: a byte.
+        let r = C3dStream::from_reader(Box::new(std::io::Cursor::new(f[..600].to_vec())), "e.c3d", f.len() as u64);
+        let e = r.err().unwrap();
+        assert!(e.at.starts_with("byte ") && e.message.contains("file ends"), "{e}");
+        // Not a C3D file.
+        let e = stream_of(&[0u8; 600], "z.c3d").err().unwrap();
+        assert_eq!((e.file.as_str(), e.at.as_str()), ("z.c3d", "byte 2"));
+        let e = C3dStream::open(std::path::Path::new("/nonexistent/x.c3d")).err().unwrap();
+        assert_eq!(e.file, "/nonexistent/x.c3d");
+    }
+
+    #[test]
+    fn stream_agrees_with_parse_on_mutated_inputs() {
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        for base in [int_file(Processor::Intel), int_file(Processor::Dec)] {
+            for n in (0..base.len()).step_by(7) {
+                let f = &base[..n];
+                match parse(f, "t.c3d") {
+                    Ok(_) => check_stream_matches_read(f, "t.c3d", None),
+                    Err(e) => assert_eq!(stream_of(f, "t.c3d").err(), Some(e)),
+                }
+            }
+            for _ in 0..1500 {
+                let mut f = base.clone();
+                for _ in 0..1 + next(&mut s) % 4 {
+                    let i = (next(&mut s) % f.len() as u64) as usize;
+                    f[i] = next(&mut s) as u8;
+                }
+                match parse(&f, "m.c3d") {
+                    Ok(c) if c.frames_stored <= 10_000 => check_stream_matches_read(&f, "m.c3d", None),
+                    Ok(_) => {}
+                    Err(e) => assert_eq!(stream_of(&f, "m.c3d").err(), Some(e)),
+                }
+            }
+        }
     }
 }

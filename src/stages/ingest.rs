@@ -29,6 +29,9 @@ pub fn axis_map(cfg: &Config, trial: &Trial) -> Option<AxisMap> {
 pub fn markers_path(ctx: &StageCtx, trial: &str) -> PathBuf {
     ctx.out_path(NAME, &format!("{trial}.markers.parquet"))
 }
+pub fn analog_path(ctx: &StageCtx, trial: &str) -> PathBuf {
+    ctx.out_path(NAME, &format!("{trial}.analog.parquet"))
+}
 pub fn forces_path(ctx: &StageCtx, trial: &str) -> PathBuf {
     ctx.out_path(NAME, &format!("{trial}.forces.parquet"))
 }
@@ -75,17 +78,24 @@ impl Stage for Ingest {
             let mut facts = serde_json::Map::new();
             if let Some(m) = &t.markers {
                 let path = cfg.resolve(m);
-                let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
-                let mut markers = rec
-                    .stream("markers")
-                    .cloned()
-                    .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
-                markers.meta.insert("trial".into(), t.name.clone());
-                markers.meta.insert("subject".into(), ctx.subject.id.clone());
-                out.write_timeseries(markers_path(ctx, &t.name), &markers)?;
-                if let Some(a) = rec.stream("analog").filter(|a| !a.channels.is_empty()) {
-                    out.write_timeseries(ctx.out_path(NAME, &format!("{}.analog.parquet", t.name)), a)?;
-                }
+                let is_c3d = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
+                let rec = if is_c3d {
+                    ingest_c3d_streaming(ctx, t, &path, opts.axes, out)?
+                } else {
+                    let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
+                    let mut markers = rec
+                        .stream("markers")
+                        .cloned()
+                        .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
+                    tag(&mut markers, ctx, t);
+                    out.write_timeseries(markers_path(ctx, &t.name), &markers)?;
+                    if let Some(a) = rec.stream("analog").filter(|a| !a.channels.is_empty()) {
+                        let mut a = a.clone();
+                        tag(&mut a, ctx, t);
+                        out.write_timeseries(analog_path(ctx, &t.name), &a)?;
+                    }
+                    rec
+                };
                 facts.insert("markers".into(), facts_json(&rec));
                 n_files += 1;
             }
@@ -101,8 +111,7 @@ impl Stage for Ingest {
                 if let Some(side) = t.force_side {
                     forces.meta.insert("side".into(), format!("{side:?}").to_lowercase());
                 }
-                forces.meta.insert("trial".into(), t.name.clone());
-                forces.meta.insert("subject".into(), ctx.subject.id.clone());
+                tag(&mut forces, ctx, t);
                 out.write_timeseries(forces_path(ctx, &t.name), &forces)?;
                 facts.insert("forces".into(), facts_json(&rec));
                 n_files += 1;
@@ -112,4 +121,62 @@ impl Stage for Ingest {
         }
         Ok(format!("{} trials, {n_files} files read", ctx.subject.trials.len()))
     }
+}
+
+/// Frames per block when streaming a C3D file (also the Parquet row-group size).
+pub const C3D_BLOCK_FRAMES: usize = 32_768;
+
+fn tag(ts: &mut crate::series::TimeSeries, ctx: &StageCtx, t: &Trial) {
+    ts.meta.insert("trial".into(), t.name.clone());
+    ts.meta.insert("subject".into(), ctx.subject.id.clone());
+}
+
+/// Reads a C3D file block by block into the markers (and analog) Parquet outputs, so
+/// memory is bounded by the block size whatever the trial length. Returns the
+/// recording header (facts, no samples).
+fn ingest_c3d_streaming(
+    ctx: &StageCtx,
+    t: &Trial,
+    path: &std::path::Path,
+    axes: Option<AxisMap>,
+    out: &mut Outputs,
+) -> Result<Recording, StageError> {
+    use crate::parquet_io::SeriesWriter;
+    use crate::readers::c3d::C3dStream;
+    let e = |e: &dyn std::fmt::Display| StageError::new(e.to_string());
+    let mut stream = C3dStream::open(path).map_err(|x| e(&x))?;
+    let header = stream.recording_header(axes);
+    let mut mh = header
+        .stream("markers")
+        .filter(|m| !m.channels.is_empty())
+        .cloned()
+        .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
+    tag(&mut mh, ctx, t);
+    let mut mw = SeriesWriter::create(&out.reserve(markers_path(ctx, &t.name))?, &mh).map_err(|x| e(&x))?;
+    let mut aw = match header.stream("analog").filter(|a| !a.channels.is_empty()) {
+        Some(a) => {
+            let mut a = a.clone();
+            tag(&mut a, ctx, t);
+            Some(SeriesWriter::create(&out.reserve(analog_path(ctx, &t.name))?, &a).map_err(|x| e(&x))?)
+        }
+        None => None,
+    };
+    while let Some(block) = stream.next_block(C3D_BLOCK_FRAMES, axes).map_err(|x| e(&x))? {
+        for s in block {
+            match s.name.as_str() {
+                "markers" => mw.write_chunk(&s).map_err(|x| e(&x))?,
+                "analog" => {
+                    if let Some(w) = aw.as_mut() {
+                        w.write_chunk(&s).map_err(|x| e(&x))?;
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    mw.finish().map_err(|x| e(&x))?;
+    if let Some(w) = aw {
+        w.finish().map_err(|x| e(&x))?;
+    }
+    Ok(header)
 }

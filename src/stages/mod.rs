@@ -73,6 +73,17 @@ impl Outputs {
         Ok(())
     }
 
+    /// Registers an output and returns the temporary path to write it to (for stages
+    /// that write several outputs in one pass). It is committed or discarded with the rest.
+    pub fn reserve(&mut self, target: PathBuf) -> Result<PathBuf, StageError> {
+        if let Some(d) = target.parent() {
+            std::fs::create_dir_all(d).map_err(|e| StageError::new(format!("{}: {e}", d.display())))?;
+        }
+        let tmp = crate::atomic::temp_path(&target);
+        self.pending.push((tmp.clone(), target));
+        Ok(tmp)
+    }
+
     pub fn write_bytes(&mut self, target: PathBuf, bytes: &[u8]) -> Result<(), StageError> {
         self.write(target, |tmp| {
             std::fs::write(tmp, bytes).map_err(|e| StageError::new(format!("{}: {e}", tmp.display())))

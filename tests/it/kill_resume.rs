@@ -19,32 +19,24 @@ fn killed_runs_resume_to_identical_outputs() {
     let victim = sample_project("kill-victim");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20261214);
     let mut kills = 0;
-    for _ in 0..30 {
+    for i in 0..24 {
+        // Cycle through: start from nothing, re-write everything, resume what is left.
+        let args: &[&str] = match i % 3 {
+            0 => {
+                let _ = pipeline(&victim, &["clean", "--quiet"]);
+                &["run", "--quiet", "--jobs", "2"]
+            }
+            1 => &["run", "--quiet", "--force", "--jobs", "2"],
+            _ => &["run", "--quiet", "--jobs", "2"],
+        };
         let delay = Duration::from_micros(rng.random_range(0..full.as_micros().max(1000) as u64));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_pipeline"))
-            .current_dir(&victim)
-            .args(["run", "--quiet", "--jobs", "2"])
-            .spawn()
-            .unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_pipeline")).current_dir(&victim).args(args).spawn().unwrap();
         std::thread::sleep(delay);
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap();
             kills += 1;
         }
         child.wait().unwrap();
-        // Sometimes force a re-run of a stage so that kills also land in re-writes.
-        if rng.random_range(0..3) == 0 {
-            let s = if rng.random_range(0..2) == 0 { "ingest" } else { "preprocess" };
-            let _ = Command::new(env!("CARGO_BIN_EXE_pipeline"))
-                .current_dir(&victim)
-                .args(["run", "--quiet", "--force", "--stage", s])
-                .spawn()
-                .map(|mut c| {
-                    std::thread::sleep(delay / 2);
-                    let _ = c.kill();
-                    let _ = c.wait();
-                });
-        }
     }
     let o = pipeline(&victim, &["run", "--quiet"]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));

@@ -108,3 +108,25 @@ fn chunked_processing_equals_whole_trial_processing() {
     }
     assert!(worst < 1e-9, "chunked vs whole: worst relative difference {worst}");
 }
+
+#[test]
+fn residual_analysis_option_picks_cutoffs_in_range() {
+    let dir = sample_project("pre-residual");
+    let cfg = std::fs::read_to_string(dir.join("pipeline.toml")).unwrap();
+    std::fs::write(dir.join("pipeline.toml"), cfg.replace("cutoff_method = \"fixed\"", "cutoff_method = \"residual\"")).unwrap();
+    let o = pipeline(&dir, &["run", "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("derived/S01/preprocess/propulsion.report.json")).unwrap()).unwrap();
+    let chans = report["channels"].as_object().unwrap();
+    // Channels without a filter (the sync trigger, cutoff 0) are not part of the check.
+    let cutoffs: Vec<f64> = chans.values().map(|c| c["cutoff_hz"].as_f64().unwrap()).filter(|&f| f > 0.0).collect();
+    assert!(cutoffs.len() >= 30, "{cutoffs:?}");
+    // Markers carry a ~1.1 Hz movement plus 0.5 mm noise: Winter's method lands well
+    // above the movement frequency and below the 20 Hz scan limit, and not on the
+    // fixed 6 Hz default for every channel.
+    assert!(cutoffs.iter().all(|&f| (1.0..=20.0).contains(&f)), "{cutoffs:?}");
+    assert!(cutoffs.iter().any(|&f| (f - 6.0).abs() > 0.25), "{cutoffs:?}");
+    let ts = read_timeseries(&dir.join("derived/S01/preprocess/propulsion.parquet")).unwrap();
+    assert!(ts.provenance.iter().any(|p| p.contains("residual analysis")), "{:?}", ts.provenance);
+}

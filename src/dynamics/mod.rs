@@ -1,0 +1,512 @@
+//! Rigid-body algorithms on a [`Model`], Pinocchio-style: each reads the immutable model and
+//! writes a [`Data`] workspace allocated once per model ([`Data::new`]); none allocates.
+//!
+//! | file | algorithm |
+//! | --- | --- |
+//! | [`kinematics`] | forward kinematics: joint and frame placements, marker positions, velocities |
+//! | [`jacobian`] | world-aligned frame / point / marker Jacobians |
+//! | [`rnea`] | inverse dynamics tau = M qdd + C qd + g − Jᵀ f_ext; gravity torques; nle |
+//! | [`crba`] | joint-space mass matrix M(q) |
+//! | [`aba`] | forward dynamics qdd = M⁻¹(tau + Jᵀ f_ext − C qd − g) |
+//! | [`energy`] | kinetic and potential energy |
+//! | [`bench`] | timing of the above |
+//!
+//! # Spatial vectors
+//!
+//! Velocities and accelerations are [`Motion`]s, forces [`Force`]s: 6-vectors split in a linear
+//! and an angular 3-vector, **linear first** (as in Pinocchio and the reference Jacobians). A
+//! motion expressed in frame F at F's origin is (v, ω): v the velocity (m/s) of the body point at
+//! F's origin, ω the angular velocity (rad/s), both in F's axes. A force in F is (f, n): f the
+//! force (N), n the moment (N·m) about F's origin, in F's axes.
+//!
+//! Most per-joint quantities in [`Data`] are expressed in the **joint's own frame** (Pinocchio's
+//! LOCAL convention); placements, world axes and marker positions are in the world frame.
+//!
+//! # External wrenches
+//!
+//! [`ExternalWrench`] is a force and moment applied **to** a body by its surroundings (the lever
+//! on the hand), world-aligned, acting at a point fixed in a frame; this is Pinocchio's `fext`.
+//! The equations of motion are M qdd + C qd + g = tau + Σ J_pᵀ [f; n] (J_p the world-aligned
+//! Jacobian of the application point). A lever-force file gives the load the hand applies to
+//! the handle: pass its negation.
+
+pub mod aba;
+pub mod bench;
+pub mod crba;
+pub mod energy;
+pub mod jacobian;
+pub mod kinematics;
+pub mod rnea;
+
+pub use aba::aba;
+pub use crba::crba;
+pub use energy::{kinetic_energy, mechanical_energy, potential_energy};
+pub use jacobian::{frame_jacobian, marker_jacobian, marker_jacobians, point_jacobian, point_position_jacobian};
+pub use kinematics::{
+    forward_kinematics, forward_kinematics_velocity, frame_velocity_world, frames_forward_kinematics,
+    update_frame_placements, update_marker_positions,
+};
+pub use rnea::{gravity_torques, nonlinear_effects, rnea};
+
+use crate::model::{Model, Placement, SpatialInertia};
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use std::fmt;
+
+/// A spatial motion (velocity or acceleration): linear part first (m/s or m/s², of the body
+/// point at the frame origin), then angular (rad/s or rad/s²), in the axes of the frame it is
+/// expressed in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    pub lin: Vector3<f64>,
+    pub ang: Vector3<f64>,
+}
+
+/// A spatial force (wrench): force (N), then moment about the frame origin (N·m), in the axes of
+/// the frame it is expressed in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Force {
+    pub lin: Vector3<f64>,
+    pub ang: Vector3<f64>,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion::zero()
+    }
+}
+
+impl Default for Force {
+    fn default() -> Self {
+        Force::zero()
+    }
+}
+
+impl Motion {
+    #[inline]
+    pub fn zero() -> Self {
+        Motion { lin: Vector3::zeros(), ang: Vector3::zeros() }
+    }
+
+    /// Spatial cross product with a motion: self ×m m.
+    #[inline]
+    pub fn cross_motion(&self, m: &Motion) -> Motion {
+        Motion { lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang), ang: self.ang.cross(&m.ang) }
+    }
+
+    /// Spatial cross product with a force: self ×f f (the dual of ×m).
+    #[inline]
+    pub fn cross_force(&self, f: &Force) -> Force {
+        Force { lin: self.ang.cross(&f.lin), ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin) }
+    }
+
+    /// Power of a force on this motion, fᵀ v (W, or J for a momentum).
+    #[inline]
+    pub fn dot(&self, f: &Force) -> f64 {
+        self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
+    }
+}
+
+impl Force {
+    #[inline]
+    pub fn zero() -> Self {
+        Force { lin: Vector3::zeros(), ang: Vector3::zeros() }
+    }
+}
+
+impl std::ops::Add for Force {
+    type Output = Force;
+    #[inline]
+    fn add(self, o: Force) -> Force {
+        Force { lin: self.lin + o.lin, ang: self.ang + o.ang }
+    }
+}
+
+impl std::ops::AddAssign for Force {
+    #[inline]
+    fn add_assign(&mut self, o: Force) {
+        self.lin += o.lin;
+        self.ang += o.ang;
+    }
+}
+
+impl std::ops::SubAssign for Force {
+    #[inline]
+    fn sub_assign(&mut self, o: Force) {
+        self.lin -= o.lin;
+        self.ang -= o.ang;
+    }
+}
+
+impl std::ops::Add for Motion {
+    type Output = Motion;
+    #[inline]
+    fn add(self, o: Motion) -> Motion {
+        Motion { lin: self.lin + o.lin, ang: self.ang + o.ang }
+    }
+}
+
+impl Placement {
+    /// A motion given in B, expressed in A (self = aMb): ω' = Rω, v' = Rv + t × ω'.
+    #[inline]
+    pub fn act_motion(&self, m: &Motion) -> Motion {
+        let ang = self.rotation * m.ang;
+        Motion { lin: self.rotation * m.lin + self.translation.cross(&ang), ang }
+    }
+
+    /// A motion given in A, expressed in B (self = aMb): ω' = Rᵀω, v' = Rᵀ(v − t × ω).
+    #[inline]
+    pub fn act_inv_motion(&self, m: &Motion) -> Motion {
+        Motion {
+            lin: self.rotation.tr_mul(&(m.lin - self.translation.cross(&m.ang))),
+            ang: self.rotation.tr_mul(&m.ang),
+        }
+    }
+
+    /// A force given in B, expressed in A (self = aMb): f' = Rf, n' = Rn + t × f'.
+    #[inline]
+    pub fn act_force(&self, f: &Force) -> Force {
+        let lin = self.rotation * f.lin;
+        Force { lin, ang: self.rotation * f.ang + self.translation.cross(&lin) }
+    }
+
+    /// A force given in A, expressed in B (self = aMb): f' = Rᵀf, n' = Rᵀ(n − t × f).
+    #[inline]
+    pub fn act_inv_force(&self, f: &Force) -> Force {
+        Force {
+            lin: self.rotation.tr_mul(&f.lin),
+            ang: self.rotation.tr_mul(&(f.ang - self.translation.cross(&f.lin))),
+        }
+    }
+}
+
+impl SpatialInertia {
+    /// Spatial momentum (or inertial force) of this body for a motion in the same frame:
+    /// [m v − h × ω; I_o ω + h × v].
+    #[inline]
+    pub fn mul_motion(&self, m: &Motion) -> Force {
+        Force {
+            lin: m.lin * self.mass - self.first_moment.cross(&m.ang),
+            ang: self.inertia * m.ang + self.first_moment.cross(&m.lin),
+        }
+    }
+}
+
+/// An articulated-body inertia (6×6 symmetric, acting on [v; ω]) in blocks:
+/// `[[a, b], [bᵀ, c]]`, a and c symmetric; units kg, kg·m, kg·m².
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArticulatedInertia {
+    pub a: Matrix3<f64>,
+    pub b: Matrix3<f64>,
+    pub c: Matrix3<f64>,
+}
+
+impl Default for ArticulatedInertia {
+    fn default() -> Self {
+        ArticulatedInertia { a: Matrix3::zeros(), b: Matrix3::zeros(), c: Matrix3::zeros() }
+    }
+}
+
+impl ArticulatedInertia {
+    /// The 6×6 matrix of a rigid body: [[m E, −[h]×], [[h]×, I_o]].
+    #[inline]
+    pub fn from_rigid(y: &SpatialInertia) -> Self {
+        let h = &y.first_moment;
+        ArticulatedInertia {
+            a: Matrix3::from_diagonal_element(y.mass),
+            b: Matrix3::new(0.0, h.z, -h.y, -h.z, 0.0, h.x, h.y, -h.x, 0.0),
+            c: y.inertia,
+        }
+    }
+
+    /// Force for a motion: [a v + b ω; bᵀ v + c ω].
+    #[inline]
+    pub fn mul_motion(&self, m: &Motion) -> Force {
+        Force { lin: self.a * m.lin + self.b * m.ang, ang: self.b.tr_mul(&m.lin) + self.c * m.ang }
+    }
+
+    /// The inertia expressed in A, given x = aMb (B = its current frame): X_f I X_fᵀ.
+    #[inline]
+    pub fn transformed(&self, x: &Placement) -> ArticulatedInertia {
+        let r = &x.rotation;
+        let a = r * self.a * r.transpose();
+        let b = r * self.b * r.transpose();
+        let c = r * self.c * r.transpose();
+        translate_blocks(&a, &b, &c, &x.translation)
+    }
+}
+
+/// Shift of an articulated inertia (blocks already rotated into A's axes) from the origin of B
+/// (at t in A) to A's origin: with T = [t]×, b' = b + (T a)ᵀ, c' = c + T b' + (T b)ᵀ.
+#[inline]
+pub(crate) fn translate_blocks(
+    a: &Matrix3<f64>,
+    b: &Matrix3<f64>,
+    c: &Matrix3<f64>,
+    t: &Vector3<f64>,
+) -> ArticulatedInertia {
+    let ta = cross_cols(t, a);
+    let b2 = b + ta.transpose();
+    let tb = cross_cols(t, b);
+    let tb2 = cross_cols(t, &b2);
+    let c2 = c + tb2 + tb.transpose();
+    ArticulatedInertia { a: *a, b: b2, c: c2 }
+}
+
+/// [t]× · m, column by column.
+#[inline]
+pub(crate) fn cross_cols(t: &Vector3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
+    let c0 = t.cross(&m.column(0).into_owned());
+    let c1 = t.cross(&m.column(1).into_owned());
+    let c2 = t.cross(&m.column(2).into_owned());
+    Matrix3::from_columns(&[c0, c1, c2])
+}
+
+/// A wrench applied to a body by its surroundings (see the module docs for the sign):
+/// `force` (N) and `moment` (N·m, about the application point), both in world axes, acting at
+/// the point `point` given in frame `frame`'s axes relative to its origin (m; zero = the frame
+/// origin). A wrench on a frame fixed to the world does nothing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExternalWrench {
+    pub frame: usize,
+    pub point: Vector3<f64>,
+    pub force: Vector3<f64>,
+    pub moment: Vector3<f64>,
+}
+
+impl ExternalWrench {
+    /// A wrench at a frame's origin.
+    pub fn at_frame(frame: usize, force: Vector3<f64>, moment: Vector3<f64>) -> Self {
+        ExternalWrench { frame, point: Vector3::zeros(), force, moment }
+    }
+
+    /// A wrench at a model marker (e.g. the grip point), None if there is no such marker.
+    pub fn at_marker(model: &Model, marker: usize, force: Vector3<f64>, moment: Vector3<f64>) -> Option<Self> {
+        let m = model.markers().get(marker)?;
+        Some(ExternalWrench { frame: m.frame, point: m.offset, force, moment })
+    }
+}
+
+/// Wrong sizes or indices passed to an algorithm.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DynamicsError {
+    /// A vector argument has the wrong length.
+    Length { what: &'static str, expected: usize, got: usize },
+    /// An output matrix has the wrong shape.
+    Shape { what: &'static str, expected: (usize, usize), got: (usize, usize) },
+    /// A frame or marker index out of range.
+    Index { what: &'static str, index: usize, len: usize },
+    /// The Data was made for another model.
+    DataMismatch { model_joints: usize, model_frames: usize, data_joints: usize, data_frames: usize },
+}
+
+impl fmt::Display for DynamicsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DynamicsError::Length { what, expected, got } => {
+                write!(f, "{what} has {got} entries, the model needs {expected}")
+            }
+            DynamicsError::Shape { what, expected, got } => {
+                write!(f, "{what} is {}x{}, expected {}x{}", got.0, got.1, expected.0, expected.1)
+            }
+            DynamicsError::Index { what, index, len } => {
+                write!(f, "{what} index {index} out of range (the model has {len})")
+            }
+            DynamicsError::DataMismatch { model_joints, model_frames, data_joints, data_frames } => write!(
+                f,
+                "Data was made for another model ({data_joints} joints, {data_frames} frames; \
+                 this model has {model_joints} joints, {model_frames} frames)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for DynamicsError {}
+
+/// The workspace of the algorithms, sized for one model (allocate once with [`Data::new`]).
+/// Index i is a joint (q order), k a frame, m a marker. Which algorithm fills what is said on
+/// each field; a field is valid only after the algorithm that fills it ran on the current q.
+#[derive(Clone, Debug)]
+pub struct Data {
+    /// Placement of joint i's frame in its parent joint's frame (or the world), at q ("liMi").
+    /// All algorithms.
+    pub li_mi: Vec<Placement>,
+    /// Placement of joint i's frame in the world ("oMi"). Kinematics, energy, RNEA/ABA with
+    /// external wrenches.
+    pub o_mi: Vec<Placement>,
+    /// Placement of frame k in the world ("oMf"). [`update_frame_placements`].
+    pub o_mf: Vec<Placement>,
+    /// Joint i's unit axis in world axes. Kinematics.
+    pub axis_world: Vec<Vector3<f64>>,
+    /// World position of marker m (m). [`update_marker_positions`].
+    pub marker_world: Vec<Vector3<f64>>,
+    /// Spatial velocity of body i in its joint frame (m/s, rad/s). Kinematics with qd, RNEA,
+    /// ABA, kinetic energy.
+    pub v: Vec<Motion>,
+    /// Spatial acceleration of body i in its joint frame, gravity included as a fictitious
+    /// upward acceleration of the world (a_world = −g) (m/s², rad/s²). RNEA, ABA.
+    pub a: Vec<Motion>,
+    /// RNEA: spatial force transmitted from the parent to body i through joint i, in joint frame i
+    /// (N, N·m). ABA pass 1–2: the articulated bias force p_i.
+    pub f: Vec<Force>,
+    /// External wrenches summed per body, in joint frame i (N, N·m about the joint origin).
+    pub fext: Vec<Force>,
+    /// CRBA: composite rigid-body inertia of the subtree of joint i, in joint frame i.
+    pub ycrb: Vec<SpatialInertia>,
+    /// ABA: articulated-body inertia of the subtree of joint i, in joint frame i.
+    pub ia: Vec<ArticulatedInertia>,
+    /// ABA: velocity-product acceleration c_i = v_i ×m (S_i qd_i), joint frame i.
+    pub c: Vec<Motion>,
+    /// ABA: U_i = IA_i S_i (force, joint frame i).
+    pub u_force: Vec<Force>,
+    /// ABA: 1 / D_i, D_i = S_iᵀ IA_i S_i (1/(kg·m²)).
+    pub d_inv: Vec<f64>,
+    /// ABA: u_i = tau_i − S_iᵀ p_i (N·m).
+    pub u: Vec<f64>,
+    /// RNEA output: joint torques (N·m).
+    pub tau: Vec<f64>,
+    /// Nonlinear effects C(q, qd) qd + g(q) (N·m). [`nonlinear_effects`].
+    pub nle: Vec<f64>,
+    /// Generalized gravity g(q) (N·m). [`gravity_torques`].
+    pub g: Vec<f64>,
+    /// ABA output: joint accelerations (rad/s²).
+    pub qdd: Vec<f64>,
+    /// CRBA output: joint-space mass matrix M(q), n×n symmetric (kg·m²).
+    pub m: DMatrix<f64>,
+}
+
+impl Data {
+    /// Allocates the workspace for `model` (the only allocation of the algorithms).
+    pub fn new(model: &Model) -> Data {
+        let n = model.nq();
+        let nf = model.frames().len();
+        let nm = model.markers().len();
+        Data {
+            li_mi: vec![Placement::identity(); n],
+            o_mi: vec![Placement::identity(); n],
+            o_mf: vec![Placement::identity(); nf],
+            axis_world: vec![Vector3::zeros(); n],
+            marker_world: vec![Vector3::zeros(); nm],
+            v: vec![Motion::zero(); n],
+            a: vec![Motion::zero(); n],
+            f: vec![Force::zero(); n],
+            fext: vec![Force::zero(); n],
+            ycrb: vec![SpatialInertia::zero(); n],
+            ia: vec![ArticulatedInertia::default(); n],
+            c: vec![Motion::zero(); n],
+            u_force: vec![Force::zero(); n],
+            d_inv: vec![0.0; n],
+            u: vec![0.0; n],
+            tau: vec![0.0; n],
+            nle: vec![0.0; n],
+            g: vec![0.0; n],
+            qdd: vec![0.0; n],
+            m: DMatrix::zeros(n, n),
+        }
+    }
+
+    /// Checks that this Data fits `model` (same joint, frame and marker counts).
+    pub(crate) fn check(&self, model: &Model) -> Result<(), DynamicsError> {
+        let (n, nf) = (model.nq(), model.frames().len());
+        if self.li_mi.len() != n
+            || self.o_mf.len() != nf
+            || self.marker_world.len() != model.markers().len()
+            || self.m.nrows() != n
+        {
+            return Err(DynamicsError::DataMismatch {
+                model_joints: n,
+                model_frames: nf,
+                data_joints: self.li_mi.len(),
+                data_frames: self.o_mf.len(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Checks a vector argument's length.
+#[inline]
+pub(crate) fn check_len(what: &'static str, v: &[f64], n: usize) -> Result<(), DynamicsError> {
+    if v.len() != n { Err(DynamicsError::Length { what, expected: n, got: v.len() }) } else { Ok(()) }
+}
+
+/// Checks the frame indices of external wrenches.
+pub(crate) fn check_wrenches(model: &Model, fext: &[ExternalWrench]) -> Result<(), DynamicsError> {
+    let nf = model.frames().len();
+    match fext.iter().find(|w| w.frame >= nf) {
+        Some(w) => Err(DynamicsError::Index { what: "external wrench frame", index: w.frame, len: nf }),
+        None => Ok(()),
+    }
+}
+
+/// Sums external wrenches into `data.fext` (joint frames, about the joint origins). Needs the
+/// world rotations `data.o_mi[i].rotation` of the current q.
+pub(crate) fn accumulate_wrenches(model: &Model, data: &mut Data, fext: &[ExternalWrench]) {
+    for f in data.fext.iter_mut() {
+        *f = Force::zero();
+    }
+    let frames = model.frames();
+    for w in fext {
+        let Some(fr) = frames.get(w.frame) else { continue };
+        let Some(j) = fr.parent else { continue };
+        let (Some(x), Some(acc)) = (data.o_mi.get(j), data.fext.get_mut(j)) else { continue };
+        let p = fr.placement.transform_point(&w.point);
+        let fl = x.rotation.tr_mul(&w.force);
+        let nl = x.rotation.tr_mul(&w.moment) + p.cross(&fl);
+        acc.lin += fl;
+        acc.ang += nl;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix6, Vector6};
+
+    fn m6(i: &ArticulatedInertia) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&i.a);
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&i.b);
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&i.b.transpose());
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&i.c);
+        m
+    }
+
+    fn xf(x: &Placement) -> Matrix6<f64> {
+        // force transform [[R, 0], [[t]× R, R]]
+        let mut m = Matrix6::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&x.rotation);
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&x.rotation);
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(crate::model::skew(&x.translation) * x.rotation));
+        m
+    }
+
+    #[test]
+    fn transforms_agree_with_6x6_matrices() {
+        let x = Placement::from_xyz_rpy([0.3, -0.2, 0.5], [0.4, -0.7, 1.1]);
+        let y = SpatialInertia::from_com(
+            1.7,
+            Vector3::new(0.05, -0.1, 0.2),
+            Matrix3::new(0.03, 0.001, -0.002, 0.001, 0.02, 0.003, -0.002, 0.003, 0.01),
+        );
+        let ia = ArticulatedInertia::from_rigid(&y);
+        let m = Motion { lin: Vector3::new(0.3, -1.2, 0.7), ang: Vector3::new(-0.4, 0.9, 2.0) };
+        let v6 = Vector6::new(m.lin.x, m.lin.y, m.lin.z, m.ang.x, m.ang.y, m.ang.z);
+        // rigid and articulated products agree
+        let f1 = y.mul_motion(&m);
+        let f2 = m6(&ia) * v6;
+        assert!((Vector6::new(f1.lin.x, f1.lin.y, f1.lin.z, f1.ang.x, f1.ang.y, f1.ang.z) - f2).norm() < 1e-15);
+        // X_f I X_fᵀ for both the rigid transform and the block transform
+        let big = xf(&x) * m6(&ia) * xf(&x).transpose();
+        let blocks = m6(&ia.transformed(&x));
+        let rigid = m6(&ArticulatedInertia::from_rigid(&y.transformed(&x)));
+        assert!((big - blocks).abs().max() < 1e-14, "{}", (big - blocks).abs().max());
+        assert!((big - rigid).abs().max() < 1e-14);
+        // motion/force actions are inverse to each other and dual (power is invariant)
+        let f = Force { lin: Vector3::new(1.0, 2.0, -3.0), ang: Vector3::new(0.5, -0.2, 0.1) };
+        let mb = x.act_inv_motion(&x.act_motion(&m));
+        assert!((mb.lin - m.lin).norm() < 1e-15 && (mb.ang - m.ang).norm() < 1e-15);
+        let fb = x.act_inv_force(&x.act_force(&f));
+        assert!((fb.lin - f.lin).norm() < 1e-15 && (fb.ang - f.ang).norm() < 1e-15);
+        assert!((x.act_motion(&m).dot(&x.act_force(&f)) - m.dot(&f)).abs() < 1e-14);
+    }
+}
