@@ -43,7 +43,8 @@ fn synchronised_lever_angle_matches_the_lever_marker() {
     assert!(unsynced > 5.0 * synced && unsynced > 3.0, "unsynced {unsynced}° vs synced {synced}°");
 
     let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("derived/S01/preprocess/propulsion.report.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(dir.join("derived/S01/preprocess/propulsion.report.json")).unwrap())
+            .unwrap();
     assert_eq!(report["sync_offset_s"], 0.0);
 }
 
@@ -95,7 +96,9 @@ fn chunked_processing_equals_whole_trial_processing() {
     let mut worst: f64 = 0.0;
     for (ca, cb) in a.channels.iter().zip(&b.channels) {
         let (va, vb): (Vec<f64>, Vec<f64>) = match (&ca.samples, &cb.samples) {
-            (Samples::Point(x), Samples::Point(y)) => (x.iter().flatten().copied().collect(), y.iter().flatten().copied().collect()),
+            (Samples::Point(x), Samples::Point(y)) => {
+                (x.iter().flatten().copied().collect(), y.iter().flatten().copied().collect())
+            }
             (Samples::Scalar(x), Samples::Scalar(y)) => (x.clone(), y.clone()),
             _ => panic!("channel types differ"),
         };
@@ -113,11 +116,13 @@ fn chunked_processing_equals_whole_trial_processing() {
 fn residual_analysis_option_picks_cutoffs_in_range() {
     let dir = sample_project("pre-residual");
     let cfg = std::fs::read_to_string(dir.join("pipeline.toml")).unwrap();
-    std::fs::write(dir.join("pipeline.toml"), cfg.replace("cutoff_method = \"fixed\"", "cutoff_method = \"residual\"")).unwrap();
+    std::fs::write(dir.join("pipeline.toml"), cfg.replace("cutoff_method = \"fixed\"", "cutoff_method = \"residual\""))
+        .unwrap();
     let o = pipeline(&dir, &["run", "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("derived/S01/preprocess/propulsion.report.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(dir.join("derived/S01/preprocess/propulsion.report.json")).unwrap())
+            .unwrap();
     let chans = report["channels"].as_object().unwrap();
     // Channels without a filter (the sync trigger, cutoff 0) are not part of the check.
     let cutoffs: Vec<f64> = chans.values().map(|c| c["cutoff_hz"].as_f64().unwrap()).filter(|&f| f > 0.0).collect();
