@@ -52,6 +52,8 @@ pub struct Config {
     pub ingest: IngestConfig,
     #[serde(default)]
     pub preprocess: PreprocessConfig,
+    #[serde(default)]
+    pub model: crate::stages::model::ModelConfig,
     #[serde(default, rename = "subject")]
     pub subjects: Vec<Subject>,
     /// Folder of the config file; paths resolve against it. Not read from the file.
@@ -336,6 +338,9 @@ impl Config {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(err(format!("preprocess.{name}"), name, format!("{v} must be >= 0")));
             }
+        }
+        if let Err(m) = self.model.validate() {
+            return Err(err("model".into(), "[model]", m));
         }
         if self.ingest.smartwheel_rate_hz.is_nan() || self.ingest.smartwheel_rate_hz <= 0.0 {
             return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));

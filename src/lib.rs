@@ -1,11 +1,15 @@
 //! propel: a staged, cached pipeline for wheelchair propulsion biomechanics.
 //! See ARCHITECTURE.md for the layout and data flow.
 
+pub mod anthro;
 pub mod atomic;
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod dynamics;
+pub mod dynamics_cli;
 pub mod inspect;
+pub mod model;
 pub mod parquet_io;
 pub mod readers;
 pub mod series;

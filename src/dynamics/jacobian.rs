@@ -26,7 +26,11 @@ fn check_out<S: StorageMut<f64, Dyn, Dyn>>(
     Ok(())
 }
 
-fn frame_point(model: &Model, frame: usize, point: &Vector3<f64>) -> Result<(Option<usize>, Vector3<f64>), DynamicsError> {
+fn frame_point(
+    model: &Model,
+    frame: usize,
+    point: &Vector3<f64>,
+) -> Result<(Option<usize>, Vector3<f64>), DynamicsError> {
     let nf = model.frames().len();
     let f = model.frames().get(frame).ok_or(DynamicsError::Index { what: "frame", index: frame, len: nf })?;
     Ok((f.parent, f.placement.transform_point(point)))
@@ -166,13 +170,17 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences() {
         let mut m = load_str(TREE, "tree.urdf").unwrap();
-        m.set_markers(&[MarkerSpec::new("ma", "a2l", [0.01, 0.02, -0.2]), MarkerSpec::new("mb", "side", [0.0, 0.03, 0.0])])
-            .unwrap();
+        m.set_markers(&[
+            MarkerSpec::new("ma", "a2l", [0.01, 0.02, -0.2]),
+            MarkerSpec::new("mb", "side", [0.0, 0.03, 0.0]),
+        ])
+        .unwrap();
         let n = m.nq();
         let mut d = Data::new(&m);
         let q = [0.3, -0.8, 1.1, 0.4];
         let h = 1e-6;
-        for (fname, pt) in [("a2l", Vector3::new(0.05, -0.02, 0.1)), ("side", Vector3::zeros()), ("b2l", Vector3::x())] {
+        for (fname, pt) in [("a2l", Vector3::new(0.05, -0.02, 0.1)), ("side", Vector3::zeros()), ("b2l", Vector3::x())]
+        {
             let f = m.frame_index(fname).unwrap();
             forward_kinematics(&m, &mut d, &q).unwrap();
             let mut j = DMatrix::zeros(6, n);
@@ -208,8 +216,14 @@ mod tests {
         assert!(j3.column(1).iter().chain(j3.column(2).iter()).chain(j3.column(3).iter()).all(|v| *v == 0.0));
         // into a view of a bigger matrix
         let mut big = DMatrix::zeros(10, n);
-        point_position_jacobian(&m, &d, m.frame_index("a2l").unwrap(), &Vector3::new(0.01, 0.02, -0.2), &mut big.rows_mut(2, 3))
-            .unwrap();
+        point_position_jacobian(
+            &m,
+            &d,
+            m.frame_index("a2l").unwrap(),
+            &Vector3::new(0.01, 0.02, -0.2),
+            &mut big.rows_mut(2, 3),
+        )
+        .unwrap();
         assert_eq!(big.rows(2, 3), jm.rows(0, 3));
         assert!(matches!(frame_jacobian(&m, &d, 0, &mut DMatrix::zeros(6, 3)), Err(DynamicsError::Shape { .. })));
     }

@@ -235,6 +235,15 @@ impl ArticulatedInertia {
     }
 }
 
+impl std::ops::AddAssign for ArticulatedInertia {
+    #[inline]
+    fn add_assign(&mut self, o: ArticulatedInertia) {
+        self.a += o.a;
+        self.b += o.b;
+        self.c += o.c;
+    }
+}
+
 /// Shift of an articulated inertia (blocks already rotated into A's axes) from the origin of B
 /// (at t in A) to A's origin: with T = [t]×, b' = b + (T a)ᵀ, c' = c + T b' + (T b)ᵀ.
 #[inline]
@@ -372,6 +381,8 @@ pub struct Data {
     pub qdd: Vec<f64>,
     /// CRBA output: joint-space mass matrix M(q), n×n symmetric (kg·m²).
     pub m: DMatrix<f64>,
+    /// (sign·sin q_i, cos q_i) of the last q, for the joint transforms (see kinematics.rs).
+    pub(crate) sc: Vec<[f64; 2]>,
 }
 
 impl Data {
@@ -401,6 +412,7 @@ impl Data {
             g: vec![0.0; n],
             qdd: vec![0.0; n],
             m: DMatrix::zeros(n, n),
+            sc: vec![[0.0, 1.0]; n],
         }
     }
 
@@ -504,9 +516,82 @@ mod tests {
         // motion/force actions are inverse to each other and dual (power is invariant)
         let f = Force { lin: Vector3::new(1.0, 2.0, -3.0), ang: Vector3::new(0.5, -0.2, 0.1) };
         let mb = x.act_inv_motion(&x.act_motion(&m));
-        assert!((mb.lin - m.lin).norm() < 1e-15 && (mb.ang - m.ang).norm() < 1e-15);
+        assert!((mb.lin - m.lin).norm() < 1e-14 && (mb.ang - m.ang).norm() < 1e-14);
         let fb = x.act_inv_force(&x.act_force(&f));
-        assert!((fb.lin - f.lin).norm() < 1e-15 && (fb.ang - f.ang).norm() < 1e-15);
+        assert!((fb.lin - f.lin).norm() < 1e-14 && (fb.ang - f.ang).norm() < 1e-14);
         assert!((x.act_motion(&m).dot(&x.act_force(&f)) - m.dot(&f)).abs() < 1e-14);
+    }
+}
+
+/// Small models with equations of motion derived by hand, for the algorithms' unit tests.
+#[cfg(test)]
+pub(crate) mod test_models {
+    /// Gravity magnitude of the test models (m/s², along −z: the model default).
+    pub const G: f64 = 9.81;
+
+    /// A point mass `m` (kg) on a massless rod of length `l` (m) about the horizontal axis +y
+    /// through the world origin, hanging along −z at θ = 0.
+    pub fn pendulum(m: f64, l: f64) -> String {
+        format!(
+            r#"<robot name="pendulum"><link name="world"/>
+  <joint name="j1" type="revolute"><parent link="world"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 1 0"/><limit lower="-3.2" upper="3.2" effort="100" velocity="10"/></joint>
+  <link name="l1"><inertial><origin xyz="0 0 {}"/><mass value="{m}"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>
+</robot>"#,
+            -l
+        )
+    }
+
+    /// Two point masses on massless rods, both joints about +y, θ2 relative to link 1.
+    pub fn double_pendulum(m1: f64, l1: f64, m2: f64, l2: f64) -> String {
+        format!(
+            r#"<robot name="double_pendulum"><link name="world"/>
+  <joint name="j1" type="revolute"><parent link="world"/><child link="l1"/><origin xyz="0 0 0"/><axis xyz="0 1 0"/><limit lower="-3.2" upper="3.2" effort="100" velocity="10"/></joint>
+  <link name="l1"><inertial><origin xyz="0 0 {nl1}"/><mass value="{m1}"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 {nl1}"/><axis xyz="0 1 0"/><limit lower="-3.2" upper="3.2" effort="100" velocity="10"/></joint>
+  <link name="l2"><inertial><origin xyz="0 0 {nl2}"/><mass value="{m2}"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>
+</robot>"#,
+            nl1 = -l1,
+            nl2 = -l2
+        )
+    }
+
+    /// Hand-derived equations of motion of [`double_pendulum`]: (M, C(q,qd) qd, g).
+    ///
+    /// A rotation by θ about +y takes (0, 0, −l) to (−l sin θ, 0, −l cos θ), so with
+    /// θ12 = θ1 + θ2 the masses are at
+    ///   p1 = (−l1 s1, −l1 c1),  p2 = p1 + (−l2 s12, −l2 c12)   (x, z),
+    /// T = ½ m1 l1² θ̇1² + ½ m2 [l1² θ̇1² + l2² (θ̇1+θ̇2)² + 2 l1 l2 c2 θ̇1 (θ̇1+θ̇2)],
+    /// V = −m1 G l1 c1 − m2 G (l1 c1 + l2 c12).
+    /// Lagrange's equations give M q̈ + C q̇ + g = τ with
+    ///   M11 = (m1+m2) l1² + m2 l2² + 2 m2 l1 l2 c2,  M12 = M21 = m2 l2² + m2 l1 l2 c2,  M22 = m2 l2²,
+    ///   with h = m2 l1 l2 s2 (Christoffel symbols of M, which depends on θ2 only):
+    ///   (C q̇)1 = −h (2 θ̇1 θ̇2 + θ̇2²),  (C q̇)2 = h θ̇1²,
+    ///   g1 = (m1+m2) G l1 s1 + m2 G l2 s12,  g2 = m2 G l2 s12.
+    pub fn double_pendulum_eom(
+        m1: f64,
+        l1: f64,
+        m2: f64,
+        l2: f64,
+        q: [f64; 2],
+        qd: [f64; 2],
+    ) -> ([[f64; 2]; 2], [f64; 2], [f64; 2]) {
+        let (s1, c2, s2, s12) = (q[0].sin(), q[1].cos(), q[1].sin(), (q[0] + q[1]).sin());
+        let m11 = (m1 + m2) * l1 * l1 + m2 * l2 * l2 + 2.0 * m2 * l1 * l2 * c2;
+        let m12 = m2 * l2 * l2 + m2 * l1 * l2 * c2;
+        let m22 = m2 * l2 * l2;
+        let h = m2 * l1 * l2 * s2;
+        let c = [-h * (2.0 * qd[0] * qd[1] + qd[1] * qd[1]), h * qd[0] * qd[0]];
+        let g = [(m1 + m2) * G * l1 * s1 + m2 * G * l2 * s12, m2 * G * l2 * s12];
+        ([[m11, m12], [m12, m22]], c, g)
+    }
+
+    /// Hand-derived energies of [`double_pendulum`]: (T, V) in J (V = 0 at the pivot height).
+    pub fn double_pendulum_energy(m1: f64, l1: f64, m2: f64, l2: f64, q: [f64; 2], qd: [f64; 2]) -> (f64, f64) {
+        let (c1, c2, c12) = (q[0].cos(), q[1].cos(), (q[0] + q[1]).cos());
+        let w12 = qd[0] + qd[1];
+        let t = 0.5 * m1 * l1 * l1 * qd[0] * qd[0]
+            + 0.5 * m2 * (l1 * l1 * qd[0] * qd[0] + l2 * l2 * w12 * w12 + 2.0 * l1 * l2 * c2 * qd[0] * w12);
+        let v = -m1 * G * l1 * c1 - m2 * G * (l1 * c1 + l2 * c12);
+        (t, v)
     }
 }

@@ -81,7 +81,11 @@ pub fn parse_markers(bytes: &[u8], file: &str) -> Result<Vec<MarkerSpec>, ReadEr
         .map_err(|e| ReadError::new(file, format!("byte {}", e.valid_up_to()), "not valid UTF-8 text"))?;
     let raw: RawFile = toml::from_str(text).map_err(|e| {
         let at = e.span().map(|s| format!("line {}", line_of(text, s.start))).unwrap_or_default();
-        ReadError::new(file, at, format!("{} (expected [[marker]] tables with name, link, offset, weight)", e.message()))
+        ReadError::new(
+            file,
+            at,
+            format!("{} (expected [[marker]] tables with name, link, offset, weight)", e.message()),
+        )
     })?;
     let mut out: Vec<MarkerSpec> = Vec::with_capacity(raw.marker.len());
     for sp in raw.marker {

@@ -254,23 +254,33 @@ impl SpatialInertia {
     #[inline]
     pub fn transformed(&self, x: &Placement) -> SpatialInertia {
         let r = &x.rotation;
-        let t = &x.translation;
-        let ho = r * self.first_moment;
-        let m = self.mass;
-        let rot = r * self.inertia * r.transpose();
-        // parallel-axis shift from F's origin (at t in A) to A's origin:
-        // m(|c+t|²−|c|²)E − m((c+t)(c+t)ᵀ − c cᵀ), with h_o = m c
-        let diag = 2.0 * ho.dot(t) + m * t.norm_squared();
-        let mt = t * m;
-        let mut i = rot;
-        for col in 0..3 {
-            for row in 0..3 {
-                let v = ho[row] * t[col] + t[row] * ho[col] + mt[row] * t[col];
-                i[(row, col)] -= v;
-            }
-            i[(col, col)] += diag;
+        SpatialInertia {
+            mass: self.mass,
+            first_moment: r * self.first_moment,
+            inertia: r * self.inertia * r.transpose(),
         }
-        SpatialInertia { mass: m, first_moment: ho + mt, inertia: i }
+        .shifted(&x.translation)
+    }
+
+    /// The same body in a frame with the same axes whose origin is at −t (i.e. F's origin is
+    /// at t in the new frame): parallel-axis shift of the inertia, h' = h + m t.
+    #[inline]
+    pub fn shifted(&self, t: &Vector3<f64>) -> SpatialInertia {
+        // I' = I + m(|c+t|²−|c|²)E − m((c+t)(c+t)ᵀ − c cᵀ) with h = m c; writing w = h + m t/2
+        // this is I + 2(w·t)E − (w tᵀ + t wᵀ)
+        let m = self.mass;
+        let w = self.first_moment + t * (0.5 * m);
+        let d = 2.0 * w.dot(t);
+        let i = &self.inertia;
+        let (xx, yy, zz) = (i.m11 + d - 2.0 * w.x * t.x, i.m22 + d - 2.0 * w.y * t.y, i.m33 + d - 2.0 * w.z * t.z);
+        let xy = i.m12 - (w.x * t.y + t.x * w.y);
+        let xz = i.m13 - (w.x * t.z + t.x * w.z);
+        let yz = i.m23 - (w.y * t.z + t.y * w.z);
+        SpatialInertia {
+            mass: m,
+            first_moment: self.first_moment + t * m,
+            inertia: Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz),
+        }
     }
 }
 
@@ -366,6 +376,13 @@ pub(crate) struct JointKin {
     pub rot_identity: bool,
     pub axis: Vector3<f64>,
     pub kind: AxisKind,
+    /// Some(k) when the axis is ± e_k and the placement has no rotation: the joint transform is
+    /// then an elementary rotation about k (by sign·q) after the placement's translation.
+    pub fast: Option<usize>,
+    /// placement.translation != 0
+    pub has_translation: bool,
+    /// The body has no mass and no inertia.
+    pub massless: bool,
     pub body: SpatialInertia,
 }
 
@@ -473,12 +490,20 @@ impl Model {
                         kind = AxisKind::Aligned(k, a[k]);
                     }
                 }
+                let rot_identity = j.placement.rotation == Matrix3::identity();
+                let b = &j.inertia;
                 JointKin {
                     parent: j.parent,
                     placement: j.placement,
-                    rot_identity: j.placement.rotation == Matrix3::identity(),
+                    rot_identity,
                     axis: a,
                     kind,
+                    fast: match kind {
+                        AxisKind::Aligned(k, _) if rot_identity => Some(k),
+                        _ => None,
+                    },
+                    has_translation: j.placement.translation != Vector3::zeros(),
+                    massless: b.mass == 0.0 && b.first_moment == Vector3::zeros() && b.inertia == Matrix3::zeros(),
                     body: j.inertia,
                 }
             })
@@ -577,7 +602,7 @@ impl Model {
                 return Err(format!("{at}marker '{}': duplicate name", s.name));
             }
             let offset = Vector3::from(s.offset);
-            if !offset.iter().all(|v| v.is_finite()) || !(s.weight.is_finite() && s.weight >= 0.0) {
+            if !(offset.iter().all(|v| v.is_finite()) && s.weight.is_finite() && s.weight >= 0.0) {
                 return Err(format!("{at}marker '{}': offset must be finite and weight finite >= 0", s.name));
             }
             let f = &self.frames[frame];

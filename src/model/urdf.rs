@@ -101,7 +101,8 @@ impl std::error::Error for UrdfError {}
 /// `model.markers.toml` beside `model.urdf`) when that file exists.
 pub fn load_file(path: &Path) -> Result<Model, UrdfError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| UrdfError::Io { file: file.clone(), message: e.to_string() })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| UrdfError::Io { file: file.clone(), message: e.to_string() })?;
     let mut model = load_str(&text, &file)?;
     let side = markers::sidecar_path(path);
     if side.is_file() {
@@ -383,7 +384,10 @@ mod tests {
             let e = err(&format!(
                 r#"{head}<joint name="j" type="{kind}"><parent link="w"/><child link="l"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint></robot>"#
             ));
-            assert!(e.contains("bad.urdf") && e.contains("joint 'j'") && e.contains(word) && e.contains("not supported"), "{e}");
+            assert!(
+                e.contains("bad.urdf") && e.contains("joint 'j'") && e.contains(word) && e.contains("not supported"),
+                "{e}"
+            );
         }
         let e = err(&format!(
             r#"{head}<joint name="j" type="fixed"><parent link="nowhere"/><child link="l"/></joint></robot>"#
@@ -407,7 +411,9 @@ mod tests {
             r#"{head}<joint name="j" type="revolute"><parent link="w"/><child link="l"/><axis xyz="0 0 0"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint></robot>"#
         ));
         assert!(e.contains("joint 'j'") && e.contains("axis"), "{e}");
-        let e = err(r#"<robot name="r"><link name="w"><inertial><mass value="-1"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link></robot>"#);
+        let e = err(
+            r#"<robot name="r"><link name="w"><inertial><mass value="-1"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link></robot>"#,
+        );
         assert!(e.contains("link 'w'") && e.contains("mass"), "{e}");
         assert!(err("<robot").contains("not a valid URDF"));
         let e = err(r#"<robot name="r"><link name="a"/><link name="b"/></robot>"#);

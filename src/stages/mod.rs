@@ -10,6 +10,7 @@
 
 pub mod ingest;
 pub mod manifest;
+pub mod model;
 pub mod preprocess;
 
 use crate::config::{Config, Subject};
@@ -127,7 +128,7 @@ pub trait Stage: Sync {
 
 /// All stages, in pipeline order.
 pub fn all_stages() -> Vec<Box<dyn Stage>> {
-    vec![Box::new(ingest::Ingest), Box::new(preprocess::Preprocess)]
+    vec![Box::new(ingest::Ingest), Box::new(preprocess::Preprocess), Box::new(model::ModelStage)]
 }
 
 pub fn stage_names() -> Vec<&'static str> {

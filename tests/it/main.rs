@@ -3,6 +3,7 @@
 
 mod alloc_count;
 mod conformance;
+mod dynamics_reference;
 mod kill_resume;
 mod mutation;
 mod pipeline_cli;

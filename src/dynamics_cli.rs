@@ -1,0 +1,314 @@
+//! `pipeline dynamics --urdf FILE --states IN.csv --out OUT.csv`: rigid-body dynamics of a
+//! model for a table of states.
+//!
+//! Input: a CSV file (separator `,`, or `;` or tab if the header has one; blank lines and lines
+//! starting with `#` are skipped). Before the header, a comment `# gravity: gx gy gz` (m/s², in
+//! the URDF's world frame; commas allowed) sets gravity; without it the model default
+//! (0, 0, -9.81) applies (Z up, as URDFs and the reference models are; propel's ISB models,
+//! Y up, need `# gravity: 0 -9.81 0`). The header names the columns; for joint i (q order, i.e. the
+//! URDF's `<joint>` order, fixed joints skipped) with URDF name NAME:
+//!
+//! | quantity | unit | column names accepted | required |
+//! | --- | --- | --- | --- |
+//! | q | rad | `q<i>`, `q_<NAME>`, `<NAME>` | yes |
+//! | qd | rad/s | `qd<i>`, `qd_<NAME>` | no (absent = 0) |
+//! | qdd | rad/s² | `qdd<i>`, `qdd_<NAME>` | no |
+//! | tau | N·m | `tau<i>`, `tau_<NAME>` | no |
+//!
+//! plus an optional `time` column (copied through). Other columns are ignored. A group (qd,
+//! qdd, tau) must be complete or absent. An empty cell or `NaN` is a missing value: the
+//! outputs of that row that depend on it are NaN.
+//!
+//! Output (written atomically): `time` (if given), then `rnea_<i>` = M qdd + C qd + g (N·m, if
+//! qdd given), `aba_<i>` = M⁻¹(tau − C qd − g) (rad/s², if tau given), `gravity_<i>` = g(q)
+//! (N·m), and `m_<i>_<j>` = M(q) row-major (kg·m²). Numbers are written so that they read back
+//! to the same f64.
+
+use crate::dynamics::{Data, aba, crba, gravity_torques, rnea};
+use crate::model::{Model, urdf};
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+
+/// Column indices of the input groups.
+struct Columns {
+    time: Option<usize>,
+    q: Vec<usize>,
+    qd: Option<Vec<usize>>,
+    qdd: Option<Vec<usize>>,
+    tau: Option<Vec<usize>>,
+    width: usize,
+}
+
+fn find_group(
+    model: &Model,
+    header: &[String],
+    file: &str,
+    line: usize,
+    prefix: &str,
+    bare_names: bool,
+) -> Result<Option<Vec<usize>>, String> {
+    let pos = |name: &str| header.iter().position(|h| h == name);
+    let mut found = Vec::with_capacity(model.nq());
+    let mut missing = Vec::new();
+    for (i, name) in model.joint_names().enumerate() {
+        let hit = pos(&format!("{prefix}{i}"))
+            .or_else(|| pos(&format!("{prefix}_{name}")))
+            .or_else(|| if bare_names { pos(name) } else { None });
+        match hit {
+            Some(c) => found.push(c),
+            None => missing.push(format!("{prefix}{i} ({name})")),
+        }
+    }
+    if missing.is_empty() {
+        Ok(Some(found))
+    } else if found.is_empty() && !bare_names {
+        Ok(None)
+    } else {
+        Err(format!(
+            "{file}: line {line}: the {prefix} columns are incomplete: missing {} (expected {prefix}0..{prefix}{} or {prefix}_<joint name>{})",
+            missing.join(", "),
+            model.nq().saturating_sub(1),
+            if bare_names { " or the joint names" } else { "" }
+        ))
+    }
+}
+
+fn split<'a>(line: &'a str, sep: char) -> impl Iterator<Item = String> + 'a {
+    line.split(sep).map(|c| c.trim().trim_matches('"').trim().to_string())
+}
+
+fn parse_cell(cell: &str) -> Option<f64> {
+    if cell.is_empty() || cell.eq_ignore_ascii_case("nan") {
+        return Some(f64::NAN);
+    }
+    cell.parse::<f64>().ok()
+}
+
+/// `# gravity: gx gy gz`: None if the line is not such a comment, Some(None) if malformed.
+fn gravity_comment(line: &str) -> Option<Option<nalgebra::Vector3<f64>>> {
+    let rest = line.strip_prefix('#')?.trim_start();
+    let (key, value) = rest.split_once(':')?;
+    if !key.trim().eq_ignore_ascii_case("gravity") {
+        return None;
+    }
+    let v: Vec<f64> = value
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<f64>>>()
+        .unwrap_or_default();
+    Some(if v.len() == 3 { Some(nalgebra::Vector3::new(v[0], v[1], v[2])) } else { None })
+}
+
+/// Shortest text that reads back to the same f64 (exponent form for very small or large).
+fn num(v: f64) -> String {
+    let a = v.abs();
+    if v != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) { format!("{v:e}") } else { format!("{v}") }
+}
+
+/// Runs the dynamics on every row of `states_csv` and writes `out_csv` (see the module docs).
+/// Returns a one-line summary.
+pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<String, String> {
+    let mut model = urdf::load_file(urdf).map_err(|e| e.to_string())?;
+    let file = states_csv.display().to_string();
+    let reader = BufReader::new(std::fs::File::open(states_csv).map_err(|e| format!("{file}: {e}"))?);
+    let mut lines = reader.lines().enumerate();
+    let n = model.nq();
+    // header
+    let (hline, header_text) = loop {
+        match lines.next() {
+            None => return Err(format!("{file}: no header row (expected columns q0..q{})", n.saturating_sub(1))),
+            Some((k, l)) => {
+                let l = l.map_err(|e| format!("{file}: line {}: {e}", k + 1))?;
+                let t = l.trim().trim_start_matches('\u{feff}');
+                if let Some(g) = gravity_comment(t) {
+                    let g = g.ok_or_else(|| {
+                        format!("{file}: line {}: expected '# gravity: gx gy gz' (three numbers, m/s²)", k + 1)
+                    })?;
+                    model.set_gravity(g);
+                    continue;
+                }
+                if t.is_empty() || t.starts_with('#') {
+                    continue;
+                }
+                break (k + 1, t.to_string());
+            }
+        }
+    };
+    let sep = if header_text.contains('\t') {
+        '\t'
+    } else if header_text.contains(';') {
+        ';'
+    } else {
+        ','
+    };
+    let header: Vec<String> = split(&header_text, sep).collect();
+    let cols = Columns {
+        time: header.iter().position(|h| h.eq_ignore_ascii_case("time")),
+        q: find_group(&model, &header, &file, hline, "q", true)?.unwrap_or_default(),
+        qd: find_group(&model, &header, &file, hline, "qd", false)?,
+        qdd: find_group(&model, &header, &file, hline, "qdd", false)?,
+        tau: find_group(&model, &header, &file, hline, "tau", false)?,
+        width: header.len(),
+    };
+    let mut out_header: Vec<String> = Vec::new();
+    if cols.time.is_some() {
+        out_header.push("time".into());
+    }
+    if cols.qdd.is_some() {
+        out_header.extend((0..n).map(|i| format!("rnea_{i}")));
+    }
+    if cols.tau.is_some() {
+        out_header.extend((0..n).map(|i| format!("aba_{i}")));
+    }
+    out_header.extend((0..n).map(|i| format!("gravity_{i}")));
+    for r in 0..n {
+        out_header.extend((0..n).map(|c| format!("m_{r}_{c}")));
+    }
+    let mut data = Data::new(&model);
+    let (mut q, mut qd, mut qdd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut rows = 0usize;
+    let mut cells: Vec<f64> = Vec::with_capacity(cols.width);
+    let write = |tmp: &Path| -> Result<(), String> {
+        let f = std::fs::File::create(tmp).map_err(|e| format!("{}: {e}", out_csv.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        let io = |e: std::io::Error| format!("{}: {e}", out_csv.display());
+        writeln!(w, "{}", out_header.join(",")).map_err(io)?;
+        let mut rec: Vec<String> = Vec::with_capacity(out_header.len());
+        for (k, l) in lines {
+            let line_no = k + 1;
+            let l = l.map_err(|e| format!("{file}: line {line_no}: {e}"))?;
+            let t = l.trim();
+            if t.is_empty() || t.starts_with('#') {
+                continue;
+            }
+            cells.clear();
+            for (c, cell) in split(t, sep).enumerate() {
+                if c >= cols.width {
+                    if cell.is_empty() {
+                        continue;
+                    }
+                    return Err(format!("{file}: line {line_no}: more fields than the {} header columns", cols.width));
+                }
+                let v = parse_cell(&cell).ok_or_else(|| {
+                    let name = header.get(c).map(String::as_str).unwrap_or("");
+                    format!("{file}: line {line_no}: column '{name}': '{cell}' is not a number")
+                })?;
+                cells.push(v);
+            }
+            if cells.len() != cols.width {
+                return Err(format!("{file}: line {line_no}: {} fields, the header has {}", cells.len(), cols.width));
+            }
+            let get = |idx: &[usize], dst: &mut [f64]| {
+                for (d, &c) in dst.iter_mut().zip(idx) {
+                    *d = cells.get(c).copied().unwrap_or(f64::NAN);
+                }
+            };
+            get(&cols.q, &mut q);
+            if let Some(c) = &cols.qd {
+                get(c, &mut qd);
+            }
+            rec.clear();
+            if let Some(c) = cols.time {
+                rec.push(num(cells.get(c).copied().unwrap_or(f64::NAN)));
+            }
+            let e = |e: crate::dynamics::DynamicsError| format!("{file}: line {line_no}: {e}");
+            if let Some(c) = &cols.qdd {
+                get(c, &mut qdd);
+                rec.extend(rnea(&model, &mut data, &q, &qd, &qdd, &[]).map_err(e)?.iter().map(|v| num(*v)));
+            }
+            if let Some(c) = &cols.tau {
+                get(c, &mut tau);
+                rec.extend(aba(&model, &mut data, &q, &qd, &tau, &[]).map_err(e)?.iter().map(|v| num(*v)));
+            }
+            rec.extend(gravity_torques(&model, &mut data, &q).map_err(e)?.iter().map(|v| num(*v)));
+            let m = crba(&model, &mut data, &q).map_err(e)?;
+            for r in 0..n {
+                for c in 0..n {
+                    rec.push(num(m[(r, c)]));
+                }
+            }
+            writeln!(w, "{}", rec.join(",")).map_err(io)?;
+            rows += 1;
+        }
+        w.flush().map_err(io)?;
+        Ok(())
+    };
+    crate::atomic::write_with(out_csv, write).map_err(|e| e.to_string())?;
+    let mut what = Vec::new();
+    if cols.qdd.is_some() {
+        what.push("rnea");
+    }
+    if cols.tau.is_some() {
+        what.push("aba");
+    }
+    what.extend(["gravity", "M"]);
+    Ok(format!(
+        "dynamics: {rows} states of {} ({n} joints{}, gravity ({}, {}, {})) -> {} ({}){}",
+        model.name(),
+        if cols.qd.is_none() { ", qd = 0: no qd columns" } else { "" },
+        model.gravity().x,
+        model.gravity().y,
+        model.gravity().z,
+        out_csv.display(),
+        what.join(", "),
+        if cols.qdd.is_none() && cols.tau.is_none() { "; no qdd or tau columns" } else { "" }
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::test_models::*;
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("propel-dyncli-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn pendulum_table() {
+        let d = tmp("pend");
+        let (m, l) = (2.0, 0.7);
+        std::fs::write(d.join("p.urdf"), pendulum(m, l)).unwrap();
+        std::fs::write(d.join("s.csv"), "# states\ntime,q_j1,qd0,qdd0,tau0\n0.0,0.5,1.0,2.0,3.0\n0.1,,0,0,0\n")
+            .unwrap();
+        let s = run_dynamics(&d.join("p.urdf"), &d.join("s.csv"), &d.join("o.csv")).unwrap();
+        assert!(s.contains("2 states") && s.contains("rnea, aba, gravity, M"), "{s}");
+        let out = std::fs::read_to_string(d.join("o.csv")).unwrap();
+        let mut it = out.lines();
+        assert_eq!(it.next().unwrap(), "time,rnea_0,aba_0,gravity_0,m_0_0");
+        let v: Vec<f64> = it.next().unwrap().split(',').map(|c| c.parse().unwrap()).collect();
+        let g = m * G * l * 0.5f64.sin();
+        assert!((v[1] - (m * l * l * 2.0 + g)).abs() < 1e-13);
+        assert!((v[2] - (3.0 - g) / (m * l * l)).abs() < 1e-13);
+        assert!((v[3] - g).abs() < 1e-13 && (v[4] - m * l * l).abs() < 1e-13);
+        // a missing q gives NaN outputs, not an error
+        let v: Vec<f64> = it.next().unwrap().split(',').map(|c| c.parse().unwrap()).collect();
+        assert!(v[1].is_nan() && v[3].is_nan());
+        // errors name file and line
+        std::fs::write(d.join("bad.csv"), "q0,qd0\n0.1,x\n").unwrap();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("bad.csv"), &d.join("o2.csv")).unwrap_err();
+        assert!(e.contains("bad.csv") && e.contains("line 2") && e.contains("'x'"), "{e}");
+        std::fs::write(d.join("none.csv"), "a,b\n1,2\n").unwrap();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("none.csv"), &d.join("o3.csv")).unwrap_err();
+        assert!(e.contains("q columns are incomplete"), "{e}");
+        std::fs::write(d.join("g.csv"), "# gravity: 0 0\nq0\n0.1\n").unwrap();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("g.csv"), &d.join("o5.csv")).unwrap_err();
+        assert!(e.contains("line 1") && e.contains("gravity"), "{e}");
+        // gravity G along +x: the mass at (−l sin θ, 0, −l cos θ) has V = m G l sin θ, so the
+        // holding torque is g(θ) = m G l cos θ, m G l at θ = 0
+        std::fs::write(d.join("gx.csv"), "# gravity: 9.81, 0, 0\nq0\n0.0\n").unwrap();
+        let s = run_dynamics(&d.join("p.urdf"), &d.join("gx.csv"), &d.join("o6.csv")).unwrap();
+        assert!(s.contains("no qd columns") && s.contains("gravity (9.81, 0, 0)"), "{s}");
+        let out = std::fs::read_to_string(d.join("o6.csv")).unwrap();
+        let v: Vec<f64> = out.lines().nth(1).unwrap().split(',').map(|c| c.parse().unwrap()).collect();
+        assert!((v[0] - m * G * l).abs() < 1e-13, "{v:?}");
+        std::fs::write(d.join("short.csv"), "q0,qd0\n0.1\n").unwrap();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("short.csv"), &d.join("o4.csv")).unwrap_err();
+        assert!(e.contains("line 2") && e.contains("fields"), "{e}");
+        assert!(!d.join("o4.csv").exists());
+        std::fs::remove_dir_all(&d).ok();
+    }
+}
