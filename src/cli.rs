@@ -87,10 +87,28 @@ pub enum Command {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
-    /// Benchmarks: `ingest` (long-trial scale, memory) or `noop` (cached run time).
+    /// Evaluate RNEA, ABA, g(q) and M(q) of a URDF model for rows of states, to check a
+    /// model against another library. IN.csv has a header naming q0.. (or joint names),
+    /// qd*, and qdd* and/or tau*; an optional `# gravity: gx gy gz` line comes first.
+    Dynamics {
+        #[arg(long)]
+        urdf: PathBuf,
+        #[arg(long)]
+        states: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Benchmarks: `ingest` (long-trial scale, memory), `noop` (cached run time) or
+    /// `dynamics` (FK, Jacobians, RNEA, ABA, CRBA on --urdf, anchors' RESULT format).
     Bench {
-        #[arg(value_parser = ["ingest", "noop"])]
+        #[arg(value_parser = ["ingest", "noop", "dynamics"])]
         what: String,
+        /// dynamics: the model.
+        #[arg(long, default_value = "../shared/reference/arms14.urdf")]
+        urdf: PathBuf,
+        /// dynamics: calls per timed repeat.
+        #[arg(long, default_value_t = 20000)]
+        iters: usize,
         /// ingest: trial length in minutes.
         #[arg(long, default_value_t = 60.0)]
         minutes: f64,
@@ -173,11 +191,26 @@ fn dispatch(cli: Cli) -> i32 {
                 }
             }
         }
-        Command::Bench { what, minutes, rate_hz, markers, dir, repeats } => {
-            let r = if what == "ingest" {
-                crate::bench::bench_ingest(&dir, minutes, rate_hz, markers)
-            } else {
-                crate::bench::bench_noop(&cli.config, repeats)
+        Command::Dynamics { urdf, states, out } => match crate::dynamics_cli::run_dynamics(&urdf, &states, &out) {
+            Ok(summary) => {
+                if !quiet {
+                    println!("{summary}");
+                }
+                EXIT_OK
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                EXIT_FAILED
+            }
+        },
+        Command::Bench { what, urdf, iters, minutes, rate_hz, markers, dir, repeats } => {
+            let r = match what.as_str() {
+                "ingest" => crate::bench::bench_ingest(&dir, minutes, rate_hz, markers),
+                "dynamics" => {
+                    let text = crate::dynamics::bench::bench_dynamics(&urdf, iters);
+                    if text.starts_with("error:") { Err(text) } else { Ok(text) }
+                }
+                _ => crate::bench::bench_noop(&cli.config, repeats),
             };
             match r {
                 Ok(text) => {

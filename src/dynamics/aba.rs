@@ -80,7 +80,7 @@ pub fn aba<'d>(
     // pass 2: articulated inertias and bias forces, leaves to root
     for &i in model.order.iter().rev() {
         let k = &model.kin[i];
-        let ia = data.ia[i];
+        let ia = &data.ia[i];
         let pa = data.f[i];
         // U = IA S = [b a; c a], D = Sᵀ U, u = tau − Sᵀ p
         let (ul, ua) = (mat_axis(k, &ia.b), mat_axis(k, &ia.c));

@@ -198,51 +198,66 @@ fn reference_values_match_pinocchio() {
 }
 
 #[test]
-fn csv_front_end_reproduces_the_reference() {
-    // the Y-up tilted model: gravity (0, -9.81, 0) is given in the CSV's metadata comment
-    let path = reference_dir().join("arms14_tilted_dynamics.json");
-    let Reference { json, model, .. } = load(&path);
-    let n = model.nq();
-    let dir = std::env::temp_dir().join(format!("propel-dynref-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let names: Vec<String> = model.joint_names().map(String::from).collect();
-    // header: q by joint name, qd by index, qdd by qdd_<name>, tau by index
-    let mut header = vec!["time".to_string()];
-    header.extend(names.iter().cloned());
-    header.extend((0..n).map(|i| format!("qd{i}")));
-    header.extend(names.iter().map(|nm| format!("qdd_{nm}")));
-    header.extend((0..n).map(|i| format!("tau{i}")));
-    let mut csv = format!("# states of {}\n# gravity: 0 -9.81 0\n", path.display()) + &header.join(",") + "\n";
-    let states = json["states"].as_array().unwrap();
-    for (s, st) in states.iter().enumerate() {
-        let mut row = vec![format!("{}", s as f64 * 0.01)];
-        for key in ["q", "qd", "qdd", "tau"] {
-            row.extend(nums(&st[key]).iter().map(|v| format!("{v}")));
+fn pipeline_dynamics_reproduces_every_reference_file() {
+    // `pipeline dynamics` (the binary) on each reference URDF, with the reference's
+    // gravity given in the CSV's metadata comment.
+    for path in reference_files() {
+        let Reference { json, model, .. } = load(&path);
+        let n = model.nq();
+        let g = nums(&json["gravity_acceleration"]);
+        let stem = path.file_name().unwrap().to_string_lossy().replace("_dynamics.json", "");
+        let dir = std::env::temp_dir().join(format!("propel-dynref-{stem}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let names: Vec<String> = model.joint_names().map(String::from).collect();
+        // header: q by joint name, qd by index, qdd by qdd_<name>, tau by index
+        let mut header = vec!["time".to_string()];
+        header.extend(names.iter().cloned());
+        header.extend((0..n).map(|i| format!("qd{i}")));
+        header.extend(names.iter().map(|nm| format!("qdd_{nm}")));
+        header.extend((0..n).map(|i| format!("tau{i}")));
+        let mut csv = format!("# states of {}\n# gravity: {} {} {}\n", path.display(), g[0], g[1], g[2])
+            + &header.join(",")
+            + "\n";
+        let states = json["states"].as_array().unwrap();
+        for (s, st) in states.iter().enumerate() {
+            let mut row = vec![format!("{}", s as f64 * 0.01)];
+            for key in ["q", "qd", "qdd", "tau"] {
+                row.extend(nums(&st[key]).iter().map(|v| format!("{v}")));
+            }
+            csv += &(row.join(",") + "\n");
         }
-        csv += &(row.join(",") + "\n");
+        let (inp, out) = (dir.join("states.csv"), dir.join("out.csv"));
+        std::fs::write(&inp, csv).unwrap();
+        let urdf_path = reference_dir().join(format!("{stem}.urdf"));
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+            .args(["dynamics", "--urdf"])
+            .arg(&urdf_path)
+            .arg("--states")
+            .arg(&inp)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let summary = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(o.status.success(), "{summary}{}", String::from_utf8_lossy(&o.stderr));
+        assert!(summary.contains(&format!("{} states", states.len())), "{summary}");
+        let text = std::fs::read_to_string(&out).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(head.len(), 1 + 3 * n + n * n);
+        let col = |name: &str| head.iter().position(|h| *h == name).unwrap_or_else(|| panic!("column {name}"));
+        let mut errs = Errors::default();
+        for (s, (st, line)) in states.iter().zip(lines).enumerate() {
+            let v: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
+            let pick = |p: &str| (0..n).map(|i| v[col(&format!("{p}_{i}"))]).collect::<Vec<f64>>();
+            errs.check(&stem, "rnea", s, &pick("rnea"), &nums(&st["rnea"]));
+            errs.check(&stem, "aba", s, &pick("aba"), &nums(&st["aba"]));
+            errs.check(&stem, "gravity", s, &pick("gravity"), &nums(&st["gravity"]));
+            let m: Vec<f64> = (0..n * n).map(|k| v[col(&format!("m_{}_{}", k / n, k % n))]).collect();
+            errs.check(&stem, "crba", s, &m, &nums(&st["crba"]));
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
-    let (inp, out) = (dir.join("states.csv"), dir.join("out.csv"));
-    std::fs::write(&inp, csv).unwrap();
-    let urdf_path = reference_dir().join("arms14_tilted.urdf");
-    let summary = propel::dynamics_cli::run_dynamics(&urdf_path, &inp, &out).unwrap();
-    assert!(summary.contains(&format!("{} states", states.len())), "{summary}");
-    assert!(summary.contains("gravity (0, -9.81, 0)"), "{summary}");
-    let text = std::fs::read_to_string(&out).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(head.len(), 1 + 3 * n + n * n);
-    let col = |name: &str| head.iter().position(|h| *h == name).unwrap_or_else(|| panic!("column {name}"));
-    let mut errs = Errors::default();
-    for (s, (st, line)) in states.iter().zip(lines).enumerate() {
-        let v: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
-        let pick = |p: &str| (0..n).map(|i| v[col(&format!("{p}_{i}"))]).collect::<Vec<f64>>();
-        errs.check("csv", "rnea", s, &pick("rnea"), &nums(&st["rnea"]));
-        errs.check("csv", "aba", s, &pick("aba"), &nums(&st["aba"]));
-        errs.check("csv", "gravity", s, &pick("gravity"), &nums(&st["gravity"]));
-        let m: Vec<f64> = (0..n * n).map(|k| v[col(&format!("m_{}_{}", k / n, k % n))]).collect();
-        errs.check("csv", "crba", s, &m, &nums(&st["crba"]));
-    }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn arms14() -> Model {
