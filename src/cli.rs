@@ -81,10 +81,10 @@ pub enum Command {
         #[arg(long, default_value_t = 20261214)]
         seed: u64,
         /// Number of subjects.
-        #[arg(long, default_value_t = 2)]
+        #[arg(long, default_value_t = 5)]
         subjects: usize,
-        /// Trial length in s.
-        #[arg(long, default_value_t = 10.0)]
+        /// Propulsion trial length in s.
+        #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
     /// Evaluate RNEA, ABA, g(q) and M(q) of a URDF model for rows of states, to check a

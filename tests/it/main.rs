@@ -10,6 +10,7 @@ mod pipeline_cli;
 mod preprocess;
 mod pyarrow_readback;
 mod real_data;
+mod synth;
 mod util;
 
 #[global_allocator]
