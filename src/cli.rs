@@ -145,6 +145,11 @@ fn pick_subjects<'a>(cfg: &'a Config, ids: &[String]) -> Result<Vec<&'a crate::c
         .collect()
 }
 
+/// The value, or None after printing the usage/config error.
+fn usage_ok<T>(r: Result<T, String>) -> Option<T> {
+    r.map_err(|e| eprintln!("error: {e}")).ok()
+}
+
 /// Entry point; returns the exit code.
 pub fn main() -> i32 {
     let cli = match Cli::try_parse() {
@@ -224,25 +229,13 @@ fn dispatch(cli: Cli) -> i32 {
             }
         }
         Command::Run { subjects, stages, force, jobs } => {
-            let cfg = match load_config(&cli.config) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
+            let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
             let known = stages::stage_names();
             if let Some(bad) = stages.iter().find(|s| !known.contains(&s.as_str())) {
                 eprintln!("error: unknown stage {bad:?} (stages: {})", known.join(", "));
                 return EXIT_USAGE;
             }
-            let subs = match pick_subjects(&cfg, &subjects) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
+            let Some(subs) = usage_ok(pick_subjects(&cfg, &subjects)) else { return EXIT_USAGE };
             let pool = match rayon::ThreadPoolBuilder::new().num_threads(jobs.unwrap_or(0)).build() {
                 Ok(p) => p,
                 Err(e) => {
@@ -254,20 +247,8 @@ fn dispatch(cli: Cli) -> i32 {
             run_subjects(&cfg, &subs, &opts, quiet, &pool)
         }
         Command::Status { subjects } => {
-            let cfg = match load_config(&cli.config) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
-            let subs = match pick_subjects(&cfg, &subjects) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
+            let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
+            let Some(subs) = usage_ok(pick_subjects(&cfg, &subjects)) else { return EXIT_USAGE };
             let rows: Vec<(String, Vec<(&'static str, stages::Freshness)>)> =
                 subs.par_iter().map(|s| (s.id.clone(), stages::status_subject(&cfg, s))).collect();
             let mut any_failed = false;
@@ -303,20 +284,8 @@ fn dispatch(cli: Cli) -> i32 {
             }
         }
         Command::Clean { subjects } => {
-            let cfg = match load_config(&cli.config) {
-                Ok(c) => c,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
-            let subs = match pick_subjects(&cfg, &subjects) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return EXIT_USAGE;
-                }
-            };
+            let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
+            let Some(subs) = usage_ok(pick_subjects(&cfg, &subjects)) else { return EXIT_USAGE };
             for s in subs {
                 let d = cfg.derived_dir().join(&s.id);
                 if d.exists() {
