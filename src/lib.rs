@@ -6,6 +6,7 @@ pub mod atomic;
 pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod cycles;
 pub mod dynamics;
 pub mod dynamics_cli;
 pub mod inspect;
