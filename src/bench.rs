@@ -9,7 +9,7 @@ use crate::readers::c3d::{C3dWriteSpec, C3dWriter};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
@@ -121,8 +121,4 @@ pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, String> {
         times[times.len() - 1],
         times.len()
     ))
-}
-
-pub fn default_bench_dir() -> PathBuf {
-    PathBuf::from("target/bench-ingest")
 }
