@@ -295,3 +295,64 @@ pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, String> {
         times.len()
     ))
 }
+
+/// `bench optimize`: the paper's optimisation setting on the sample's seating (1.71 m, 57.6 kg,
+/// lever 0.375 m, 6° slope): `algorithm` ("ga": population 30, `generations` generations, or
+/// "cmaes" with the same evaluation budget), 1 s horizon at 1 ms, the paper's torque limits, the
+/// search started around the hand-tuned set, seed 1. Fitness in parallel on rayon's pool (set
+/// RAYON_NUM_THREADS to choose the cores). Prints wall time, evaluations, the criterion before
+/// and after, and a RESULT line (`optimize_paper`, s).
+pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal: bool) -> Result<String, String> {
+    use crate::optim::{Algorithm, Search, genome, problem};
+    use crate::sim::{plant, run};
+    let alg = match algorithm {
+        "ga" => Algorithm::Ga,
+        "cmaes" => Algorithm::Cmaes,
+        other => return Err(format!("--algorithm {other:?}: expected ga or cmaes")),
+    };
+    let (model, params) = run::sample_seating(1.710, 57.6, 0.375)?;
+    let mut pl = plant::Plant::new(&model, params.clone())?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
+    let g = genome::Genome::new(&model, &genome::GeneConfig::default())?;
+    let seed_point = g.encode(&cp);
+    let problem = problem::Problem {
+        model: &model,
+        plant: params,
+        start,
+        genome: g.clone(),
+        base: cp,
+        horizon_s: 1.0,
+        objective: problem::ObjectiveConfig::default(),
+    };
+    let ga = crate::optim::ga::GaConfig { generations, ..Default::default() };
+    let init = crate::optim::initial_population(g.len(), ga.population, Some(&seed_point), 0.05, 1);
+    let mut cm = crate::optim::cmaes::CmaesConfig { diagonal, ..Default::default() };
+    if sigma0 > 0.0 {
+        cm.sigma0 = sigma0.min(1.0);
+    }
+    let search = Search::new(alg, 1, ga, cm, init);
+    let t = Instant::now();
+    let out = crate::stages::optimize::run_search(&problem, search, None).map_err(|e| e.to_string())?;
+    let wall = t.elapsed().as_secs_f64();
+    let h = &out.search.history;
+    Ok(format!(
+        "{} {} genes, {} evaluations of 1.0 s at 1 ms on {} threads: {:.2} s wall ({:.2} ms per evaluation per \
+         thread); I {:.1} -> {:.1} J/m, {} cycles, lever {:.0}..{:.0} deg\n\
+         RESULT|propel|arms14_lever|optimize_paper_{}|{:.3}|{:.3}|s|paper setting: 30 x {} generations x 1 s at 1 ms",
+        alg.name(),
+        g.len(),
+        out.search.evaluations(),
+        rayon::current_num_threads(),
+        wall,
+        1e3 * wall * rayon::current_num_threads() as f64 / out.search.evaluations().max(1) as f64,
+        h.first().map_or(f64::NAN, |r| r.best),
+        out.search.best_f,
+        out.best.cycles,
+        out.best.lever_min_rad.to_degrees(),
+        out.best.lever_max_rad.to_degrees(),
+        alg.name(),
+        wall,
+        wall,
+        generations
+    ))
+}

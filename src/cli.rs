@@ -141,14 +141,39 @@ pub enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Virtual wheelchair fitting for one subject: runs the tune stage (and whatever it needs)
+    /// over the [tune] grid, then prints the settings table and the recommendation.
+    Tune {
+        #[arg(long)]
+        subject: String,
+        /// Re-run the tune stage even if fresh.
+        #[arg(long)]
+        force: bool,
+        /// Worker threads (default: all cores).
+        #[arg(long, short = 'j')]
+        jobs: Option<usize>,
+    },
     /// Benchmarks: `ingest` (long-trial scale, memory), `noop` (cached run time),
     /// `dynamics` (FK, Jacobians, RNEA, ABA, CRBA on --urdf, anchors' RESULT format) or
     /// `ik` (the anchors' IK workload: --urdf and --ik-csv from ../shared/anchors) or
     /// `measure` (ik + id stages on a generated trial of --minutes, in --dir) or `sim` (one
-    /// simulation step: controller + plant, --iters steps).
+    /// simulation step: controller + plant, --iters steps) or `optimize` (the paper's GA setting,
+    /// 30 x --generations x 1 s at 1 ms; --algorithm ga|cmaes; threads from RAYON_NUM_THREADS).
     Bench {
-        #[arg(value_parser = ["ingest", "noop", "dynamics", "ik", "measure", "sim"])]
+        #[arg(value_parser = ["ingest", "noop", "dynamics", "ik", "measure", "sim", "optimize"])]
         what: String,
+        /// optimize: ga or cmaes.
+        #[arg(long, default_value = "ga")]
+        algorithm: String,
+        /// optimize: GA generations (the budget of both algorithms).
+        #[arg(long, default_value_t = 100)]
+        generations: usize,
+        /// optimize: CMA-ES initial step size (unit-cube units; 0 = the default).
+        #[arg(long, default_value_t = 0.0)]
+        sigma0: f64,
+        /// optimize: CMA-ES with the full covariance (default: sep-CMA-ES, diagonal).
+        #[arg(long)]
+        full_covariance: bool,
         /// ik: the anchors' `<tag>_markers.csv` (with its .csv.def beside it).
         #[arg(long, default_value = "/tmp/perfanchor/work/arms14_markers.csv")]
         ik_csv: PathBuf,
@@ -309,6 +334,33 @@ fn dispatch(cli: Cli) -> i32 {
                 }
             }
         }
+        Command::Tune { subject, force, jobs } => {
+            let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
+            let Some(subs) = usage_ok(pick_subjects(&cfg, std::slice::from_ref(&subject))) else { return EXIT_USAGE };
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(jobs.unwrap_or(0)).build() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: cannot start worker threads: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let opts = RunOptions { stages: vec![stages::tune::NAME.to_string()], force };
+            let code = run_subjects(&cfg, &subs, &opts, quiet, &pool);
+            if code != EXIT_OK {
+                return code;
+            }
+            let dir = cfg.derived_dir().join(&subject).join(stages::tune::NAME);
+            if !quiet {
+                match std::fs::read_to_string(dir.join("settings.md")) {
+                    Ok(t) => print!("{t}"),
+                    Err(e) => eprintln!("error: {}: {e}", dir.join("settings.md").display()),
+                }
+                if let Ok(t) = std::fs::read_to_string(dir.join("recommendation.json")) {
+                    println!("{t}");
+                }
+            }
+            EXIT_OK
+        }
         Command::Simulate { subject, params, seconds } => {
             let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
             match crate::sim::job::run_simulation(&cfg, &subject, &params, seconds) {
@@ -324,8 +376,25 @@ fn dispatch(cli: Cli) -> i32 {
                 }
             }
         }
-        Command::Bench { what, ik_csv, urdf, iters, minutes, rate_hz, markers, dir, repeats } => {
+        Command::Bench {
+            what,
+            algorithm,
+            generations,
+            sigma0,
+            full_covariance,
+            ik_csv,
+            urdf,
+            iters,
+            minutes,
+            rate_hz,
+            markers,
+            dir,
+            repeats,
+        } => {
             let r = match what.as_str() {
+                "optimize" => {
+                    crate::bench::bench_optimize(&algorithm, generations.min(100_000), sigma0, !full_covariance)
+                }
                 "ik" => crate::ik::standalone::bench_ik(&urdf, &ik_csv),
                 "measure" => crate::bench::bench_measure(&dir, minutes),
                 "sim" => crate::bench::bench_sim(iters.min(100_000)),
@@ -362,7 +431,11 @@ fn dispatch(cli: Cli) -> i32 {
                     return EXIT_USAGE;
                 }
             };
-            let with_group = stages.is_empty() || stages.iter().any(|s| s == "envelopes");
+            // The group tables read envelopes and validate outputs: built when the run includes
+            // envelopes (every stage from envelopes on has it upstream).
+            let from = known.iter().position(|s| *s == stages::envelopes::NAME).unwrap_or(0);
+            let with_group = stages.is_empty()
+                || stages.iter().any(|s| known.iter().position(|k| k == s).is_some_and(|i| i >= from));
             let opts = RunOptions { stages, force };
             let code = run_subjects(&cfg, &subs, &opts, quiet, &pool);
             if code != EXIT_OK || !with_group {

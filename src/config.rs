@@ -74,6 +74,12 @@ pub struct Config {
     #[serde(default)]
     pub envelopes: crate::stages::envelopes::EnvelopesConfig,
     #[serde(default)]
+    pub optimize: crate::stages::optimize::OptimizeConfig,
+    #[serde(default)]
+    pub validate: crate::stages::validate::ValidateConfig,
+    #[serde(default)]
+    pub tune: crate::stages::tune::TuneConfig,
+    #[serde(default)]
     pub simulate: SimulateConfig,
     #[serde(default, rename = "subject")]
     pub subjects: Vec<Subject>,
@@ -375,6 +381,9 @@ impl Config {
             ("id", self.id.validate()),
             ("cycles", self.cycles.validate()),
             ("envelopes", self.envelopes.validate()),
+            ("optimize", self.optimize.validate()),
+            ("validate", self.validate.validate()),
+            ("tune", self.tune.validate()),
         ] {
             if let Err(m) = r {
                 return Err(err(section.into(), &format!("[{section}]"), m));

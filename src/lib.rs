@@ -13,6 +13,7 @@ pub mod ik;
 pub mod inspect;
 pub mod kinetics;
 pub mod model;
+pub mod optim;
 pub mod parquet_io;
 pub mod readers;
 pub mod series;

@@ -121,6 +121,9 @@ pub struct SampleOptions {
     pub force_rate_hz: f64,
     /// Inverse-kinematics rate, Hz (an integer multiple of the marker rate).
     pub ik_rate_hz: f64,
+    /// The pipeline.toml's optimizer budget: the paper's (GA 30 x 100 generations x 1 s, CMA-ES
+    /// with the same budget, a 3-length tune sweep) or a quick one for tests.
+    pub paper_budget: bool,
 }
 
 impl SampleOptions {
@@ -133,11 +136,12 @@ impl SampleOptions {
             marker_rate_hz: 120.0,
             force_rate_hz: 100.0,
             ik_rate_hz: 1200.0,
+            paper_budget: true,
         }
     }
     /// For tests: 2 subjects, 4 s trials.
     pub fn small() -> Self {
-        SampleOptions { subjects: 2, duration_s: 4.0, ..Self::shipped() }
+        SampleOptions { subjects: 2, duration_s: 4.0, paper_budget: false, ..Self::shipped() }
     }
 }
 
@@ -595,6 +599,7 @@ pub fn write_sample(root: &Path, opts: &SampleOptions) -> Result<(), String> {
     let step = ratio.round() as usize;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let mut toml = toml_header(opts.seed);
+    toml.push_str(&optimize_sections(opts.paper_budget));
     for i in 0..opts.subjects {
         let sub = draw_subject(&mut rng, i);
         let dir = root.join("raw").join(&sub.id);
@@ -616,6 +621,33 @@ pub fn write_sample(root: &Path, opts: &SampleOptions) -> Result<(), String> {
     }
     let path = root.join("pipeline.toml");
     write_file(&path, toml.as_bytes())
+}
+
+/// The `[optimize]` and `[tune]` sections of the sample's pipeline.toml.
+fn optimize_sections(paper: bool) -> String {
+    let (horizon, replay, pop, gens, levers, tune_gens, min_cycles) =
+        if paper { (1.0, 3.0, 30, 100, "[0.33, 0.38, 0.43]", 20, 2) } else { (0.4, 1.0, 8, 3, "[0.33, 0.43]", 2, 1) };
+    format!(
+        "\n[optimize]\n\
+         # Controller search (the paper's section III.C; src/stages/optimize.rs, src/optim/): the GA with the\n\
+         # paper's population and horizon, CMA-ES with the same number of evaluations for comparison.\n\
+         algorithms = [\"ga\", \"cmaes\"]\n\
+         seed = 1\n\
+         horizon_s = {horizon:?}             # simulated time per evaluation\n\
+         replay_s = {replay:?}              # the best parameters replayed for validation\n\n\
+         [optimize.objective]\n\
+         # I = W_J / D (the paper's (9)); completed push/recovery cycles required within the horizon.\n\
+         # With 1, the 1 s optimum pushes, recovers, starts the next push and then stalls after the\n\
+         # horizon; 2 gives a motion that keeps cycling in the replay.\n\
+         min_cycles = {min_cycles}\n\n\
+         [optimize.ga]\n\
+         population = {pop}\n\
+         generations = {gens}\n\n\
+         [tune]\n\
+         # Virtual wheelchair fitting (src/stages/tune.rs): re-optimise per lever length (m).\n\
+         lever_length_m = {levers}\n\
+         generations = {tune_gens}\n"
+    )
 }
 
 fn toml_header(seed: u64) -> String {

@@ -61,34 +61,7 @@ pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: 
         ));
     }
     let model = crate::stages::id::load_model(&urdf).map_err(|e| e.to_string())?;
-    let mut data = crate::dynamics::Data::new(&model);
-    crate::dynamics::forward_kinematics(&model, &mut data, &vec![0.0; model.nq()]).map_err(|e| e.to_string())?;
-    let sh = model.joint_index("shoulder_elv_plane_r").ok_or("the model has no shoulder_elv_plane_r")?;
-    let z = data.o_mi[sh].translation.z.abs() + crate::synth::LEVER_LATERAL_M;
-    let mut plant_params = PlantParams {
-        pivot_m: [[0.0, crate::synth::AXLE_HEIGHT_M, z], [0.0, crate::synth::AXLE_HEIGHT_M, -z]],
-        lever_length_m: sub.handle_distance_m,
-        lever_com_m: 0.5 * sub.handle_distance_m,
-        total_mass_kg: sub.mass_kg + crate::synth::CHAIR_MASS_KG,
-        ..PlantParams::default()
-    };
-    plant_params.lever_inertia_kgm2 = plant_params.lever_mass_kg * sub.handle_distance_m.powi(2) / 3.0;
-    // Overrides: the subject's values as a table, pipeline.toml's [simulate.plant] keys on top,
-    // then the params file's [plant] keys.
-    for (table, origin) in [
-        (&cfg.simulate.plant, format!("{} [simulate.plant]", cfg.path.display())),
-        (&file.plant, format!("{} [plant]", params_path.display())),
-    ] {
-        if table.is_empty() {
-            continue;
-        }
-        let mut base = toml::Table::try_from(&plant_params).map_err(|e| e.to_string())?;
-        for (k, v) in table {
-            base.insert(k.clone(), v.clone());
-        }
-        plant_params = base.try_into().map_err(|e| format!("{origin}: {e}"))?;
-    }
-    plant_params.validate()?;
+    let plant_params = subject_plant(cfg, sub, &model, &[(&file.plant, format!("{} [plant]", params_path.display()))])?;
     let mut plant = Plant::new(&model, plant_params.clone())?;
     let (ctrl_params, mut state) = match file.controller {
         ControllerSpec::Preset { preset } if preset == "hand_tuned" => hand_tuned(&mut plant, &model)?,
@@ -137,4 +110,40 @@ pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: 
         1e3 * f("max_grip_error_m"),
         traj.display()
     ))
+}
+
+/// The plant of `sub` in the sample chair (see the module docs): the subject's lever length and
+/// mass, pivots beside the model's shoulders; then pipeline.toml's `[simulate.plant]` keys and the
+/// keys of each `(table, origin)` of `extra` on top (errors name the origin).
+pub fn subject_plant(
+    cfg: &Config,
+    sub: &crate::config::Subject,
+    model: &crate::model::Model,
+    extra: &[(&toml::Table, String)],
+) -> Result<PlantParams, String> {
+    let mut data = crate::dynamics::Data::new(model);
+    crate::dynamics::forward_kinematics(model, &mut data, &vec![0.0; model.nq()]).map_err(|e| e.to_string())?;
+    let sh = model.joint_index("shoulder_elv_plane_r").ok_or("the model has no shoulder_elv_plane_r")?;
+    let z = data.o_mi[sh].translation.z.abs() + crate::synth::LEVER_LATERAL_M;
+    let mut plant_params = PlantParams {
+        pivot_m: [[0.0, crate::synth::AXLE_HEIGHT_M, z], [0.0, crate::synth::AXLE_HEIGHT_M, -z]],
+        lever_length_m: sub.handle_distance_m,
+        lever_com_m: 0.5 * sub.handle_distance_m,
+        total_mass_kg: sub.mass_kg + crate::synth::CHAIR_MASS_KG,
+        ..PlantParams::default()
+    };
+    plant_params.lever_inertia_kgm2 = plant_params.lever_mass_kg * sub.handle_distance_m.powi(2) / 3.0;
+    let base = (&cfg.simulate.plant, format!("{} [simulate.plant]", cfg.path.display()));
+    for (table, origin) in std::iter::once(&base).chain(extra.iter()) {
+        if table.is_empty() {
+            continue;
+        }
+        let mut t = toml::Table::try_from(&plant_params).map_err(|e| e.to_string())?;
+        for (k, v) in table.iter() {
+            t.insert(k.clone(), v.clone());
+        }
+        plant_params = t.try_into().map_err(|e| format!("{origin}: {e}"))?;
+    }
+    plant_params.validate()?;
+    Ok(plant_params)
 }

@@ -9,6 +9,10 @@
 //! * `table1.{parquet,csv,md}`: per joint the mean ± SD over subjects of the subject's mean cycle
 //!   minimum and maximum torque (N·m), beside the paper's Table 1 (Sasaki et al.; "Range of joint
 //!   torque", mean ± SD over its five subjects). Written only when every subject has envelopes.
+//! * `validation.{parquet,csv,md}`: per validation metric (simulated vs measured motion) the
+//!   mean ± SD over subjects of the measured and simulated values and of their difference
+//!   ([`super::validate::group_validation_table`]). Written only when every subject has
+//!   derived/<subject>/validate/validation.parquet.
 //!
 //! The paper's joint names map to propel's (Holzbaur et al. 2005 / SIMM naming, which the paper's
 //! SIMM model uses): Shoulder elevation → `shoulder_elv`, Elevation angle (the plane of
@@ -227,11 +231,14 @@ pub fn table1_markdown(t: &Table, n_subjects: usize) -> String {
     s
 }
 
-/// The group outputs' paths: (stem, with Markdown) for cycle_stats and table1.
-fn outputs_of(dir: &Path, with_table1: bool) -> Vec<PathBuf> {
+/// The group outputs' paths: (stem, with Markdown) for cycle_stats, table1 and validation.
+fn outputs_of(dir: &Path, with_table1: bool, with_validation: bool) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = ["parquet", "csv", "md"].iter().map(|e| dir.join(format!("cycle_stats.{e}"))).collect();
     if with_table1 {
         v.extend(["parquet", "csv", "md"].iter().map(|e| dir.join(format!("table1.{e}"))));
+    }
+    if with_validation {
+        v.extend(["parquet", "csv", "md"].iter().map(|e| dir.join(format!("validation.{e}"))));
     }
     v
 }
@@ -256,21 +263,38 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
         .map(|s| (s.id.clone(), derived.join(&s.id).join("envelopes").join("summary.parquet")))
         .collect();
     let with_table1 = env.iter().all(|(_, p)| p.exists());
+    let val: Vec<(String, PathBuf)> = cfg
+        .subjects
+        .iter()
+        .map(|s| (s.id.clone(), derived.join(&s.id).join(super::validate::NAME).join("validation.parquet")))
+        .collect();
+    let with_validation = val.iter().all(|(_, p)| p.exists());
     let dir = group_dir(cfg);
     crate::atomic::sweep_temporaries(&dir);
     let mut manifest = Manifest::load(&dir);
     let mut hasher = Hasher::new(manifest.known_records());
     let mut inputs = BTreeMap::new();
-    for (_, p) in stats.iter().chain(if with_table1 { env.iter() } else { [].iter() }) {
+    let mut sources: Vec<&(String, PathBuf)> = stats.iter().collect();
+    if with_table1 {
+        sources.extend(env.iter());
+    }
+    if with_validation {
+        sources.extend(val.iter());
+    }
+    for (_, p) in sources {
         let key = rel(cfg, p);
         let r = hasher.record(&key, p).map_err(|e| err(format!("{key}: {e}")))?;
         let r = r.ok_or_else(|| err(format!("{key} vanished")))?;
         inputs.insert(key, r);
     }
     let ids: Vec<&str> = cfg.subjects.iter().map(|s| s.id.as_str()).collect();
-    let config = json!({"subjects": ids, "table1": with_table1});
+    let mut config = json!({"subjects": ids, "table1": with_table1});
+    // Only when present, so the fingerprint of a group without validation tables is unchanged.
+    if with_validation {
+        config["validation"] = json!(true);
+    }
     let fp = fingerprint(GROUP_VERSION, &config, &inputs);
-    let outputs = outputs_of(&dir, with_table1);
+    let outputs = outputs_of(&dir, with_table1, with_validation);
     if !force
         && let Some(rec) = manifest.stages.get(GROUP_RECORD)
         && rec.status == RunStatus::Ok
@@ -316,6 +340,20 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
         summary.push_str("; table1 not written (some subjects have no envelopes)");
         for e in ["parquet", "csv", "md"] {
             std::fs::remove_file(dir.join(format!("table1.{e}"))).ok();
+        }
+    }
+    if with_validation {
+        let vt = super::validate::group_validation_table(&read(&val)?)?;
+        written.extend(vt.write_all(&dir.join("validation"), None).map_err(err)?);
+        let md = dir.join("validation.md");
+        crate::atomic::write_bytes(&md, super::validate::group_validation_markdown(&vt, ids.len()).as_bytes())
+            .map_err(|e| err(format!("{}: {e}", md.display())))?;
+        written.push(md);
+        summary.push_str(&format!("; validation with {} metrics", vt.n_rows()));
+    } else {
+        // No stale group validation table beside fresh subject results.
+        for e in ["parquet", "csv", "md"] {
+            std::fs::remove_file(dir.join(format!("validation.{e}"))).ok();
         }
     }
     let mut outs = BTreeMap::new();

@@ -16,7 +16,10 @@ pub mod ik;
 pub mod ingest;
 pub mod manifest;
 pub mod model;
+pub mod optimize;
 pub mod preprocess;
+pub mod tune;
+pub mod validate;
 
 use crate::config::{Config, Subject};
 use manifest::{FileRecord, Hasher, Manifest, RunStatus, StageRecord, config_diff, fingerprint};
@@ -141,6 +144,9 @@ pub fn all_stages() -> Vec<Box<dyn Stage>> {
         Box::new(id::IdStage),
         Box::new(cycles::CyclesStage),
         Box::new(envelopes::EnvelopesStage),
+        Box::new(optimize::OptimizeStage),
+        Box::new(validate::ValidateStage),
+        Box::new(tune::TuneStage),
     ]
 }
 

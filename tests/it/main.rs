@@ -10,6 +10,7 @@ mod ik;
 mod ik_real;
 mod kill_resume;
 mod mutation;
+mod optimize_stage;
 mod pipeline_cli;
 mod preprocess;
 mod pyarrow_readback;
@@ -17,6 +18,7 @@ mod real_data;
 mod sim;
 mod synth;
 mod util;
+mod validate_stage;
 
 #[global_allocator]
 static ALLOC: alloc_count::Counting = alloc_count::Counting;

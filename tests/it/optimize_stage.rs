@@ -1,0 +1,108 @@
+//! The optimize and tune stages on the small generated sample (quick budget: GA 8 x 3
+//! generations, CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths), run by
+//! the binary with 1 and then 2 worker threads.
+
+use crate::util::{sample_project, text};
+use std::path::Path;
+use std::process::Command;
+
+fn pipeline_threads(dir: &Path, threads: usize, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_pipeline"))
+        .current_dir(dir)
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .args(args)
+        .output()
+        .expect("run pipeline")
+}
+
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let t = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = t.lines();
+    let head: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    (head, lines.map(|l| l.split(',').map(str::to_string).collect()).collect())
+}
+
+fn col(head: &[String], name: &str) -> usize {
+    head.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {head:?}"))
+}
+
+#[test]
+fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
+    let d = sample_project("optimize");
+    let o = pipeline_threads(&d, 1, &["tune", "--subject", "S01"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let opt = d.join("derived/S01/optimize");
+    let tune = d.join("derived/S01/tune");
+    for f in ["convergence.parquet", "convergence.csv", "best.json", "best.params.toml", "best_motion.parquet"] {
+        assert!(opt.join(f).is_file(), "{f}");
+    }
+    for f in ["settings.parquet", "settings.csv", "settings.md", "convergence.csv", "recommendation.json"] {
+        assert!(tune.join(f).is_file(), "{f}");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&opt)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("checkpoint"))
+        .collect();
+    assert!(leftovers.is_empty(), "checkpoints left: {leftovers:?}");
+
+    // Convergence: both algorithms, the best-so-far never rises, the GA's budget is 8 + 3 x (8 - 2).
+    let (h, rows) = csv(&opt.join("convergence.csv"));
+    let (a, b, e) = (col(&h, "algorithm"), col(&h, "best_so_far"), col(&h, "evaluations"));
+    for alg in ["ga", "cmaes"] {
+        let r: Vec<&Vec<String>> = rows.iter().filter(|r| r[a] == alg).collect();
+        assert!(r.len() >= 2, "{alg}: {} rows", r.len());
+        let best: Vec<f64> = r.iter().map(|r| r[b].parse().unwrap()).collect();
+        assert!(best.windows(2).all(|w| w[1] <= w[0]), "{alg}: {best:?}");
+        if alg == "ga" {
+            assert_eq!(r.last().unwrap()[e].parse::<f64>().unwrap(), 26.0);
+        }
+    }
+
+    // best.params.toml is a `pipeline simulate` params file: replaying it through the simulate
+    // job (its own TOML parsing and plant set-up) gives the optimize stage's replay metrics.
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(opt.join("summary.json")).unwrap()).unwrap();
+    std::fs::copy(opt.join("best.params.toml"), d.join("best.toml")).unwrap();
+    let o = pipeline_threads(&d, 1, &["simulate", "--subject", "S01", "--params", "best.toml"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let sim: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("derived/S01/simulate/best.summary.json")).unwrap()).unwrap();
+    let (d1, d2) = (summary["replay"]["distance_m"].as_f64().unwrap(), sim["distance_m"].as_f64().unwrap());
+    assert!((d1 - d2).abs() < 1e-12, "replay {d1} m vs simulate {d2} m");
+    let (w1, w2) = (summary["replay"]["work_abs_j"].as_f64().unwrap(), sim["work_abs_j"].as_f64().unwrap());
+    assert!((w1 - w2).abs() < 1e-9 * w1.abs().max(1.0), "{w1} vs {w2}");
+
+    // Tune: one row per lever length, exactly one recommended: the valid row of lowest fitness.
+    let (h, rows) = csv(&tune.join("settings.csv"));
+    assert_eq!(rows.len(), 2);
+    let lengths: Vec<f64> = rows.iter().map(|r| r[col(&h, "lever_length_m")].parse().unwrap()).collect();
+    assert_eq!(lengths, vec![0.33, 0.43]);
+    let fit: Vec<f64> = rows.iter().map(|r| r[col(&h, "fitness")].parse().unwrap()).collect();
+    let valid: Vec<bool> = rows.iter().map(|r| r[col(&h, "valid")] == "1").collect();
+    let rec: Vec<bool> = rows.iter().map(|r| r[col(&h, "recommended")] == "1").collect();
+    let want = (0..2).filter(|&i| valid[i]).min_by(|&i, &j| fit[i].total_cmp(&fit[j]));
+    assert_eq!(rec.iter().position(|r| *r), want, "{fit:?} {valid:?}");
+    let recj: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tune.join("recommendation.json")).unwrap()).unwrap();
+    assert_eq!(recj["recommended"].as_u64().map(|v| v as usize), want);
+
+    // Same seed, 2 threads, everything recomputed: identical bytes.
+    let keep: Vec<(std::path::PathBuf, Vec<u8>)> = [
+        opt.join("best.json"),
+        opt.join("convergence.csv"),
+        opt.join("best.params.toml"),
+        tune.join("settings.csv"),
+        tune.join("convergence.csv"),
+    ]
+    .into_iter()
+    .map(|p| {
+        let b = std::fs::read(&p).unwrap();
+        (p, b)
+    })
+    .collect();
+    let o = pipeline_threads(&d, 2, &["run", "--subject", "S01", "--stage", "tune", "--force", "--quiet"]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (p, b) in keep {
+        assert!(std::fs::read(&p).unwrap() == b, "{} differs between 1 and 2 threads", p.display());
+    }
+}

@@ -1,0 +1,81 @@
+//! The validate stage through the CLI on a generated sample project (2 subjects, 4 s trials):
+//! `pipeline run --stage validate` runs everything upstream (ingest .. envelopes, and optimize
+//! with the test sample's quick budget), then validate; the group writes its validation table;
+//! a second run does nothing. The measured rows are checked against the cycles stage's own
+//! statistics and the sample's ground truth; the simulated rows only for consistency (a quick
+//! search and a short replay need not give a full cycle after the start-up: then they are NaN
+//! and `cycles_found` is 0).
+
+use crate::util::{pipeline, sample_project, text};
+use propel::config::Config;
+use propel::stages::{StageCtx, cycles, validate};
+use propel::tables::Table;
+
+fn value(t: &Table, metric: &str, col: &str) -> f64 {
+    let i = t.texts("metric").unwrap().iter().position(|m| m == metric).unwrap_or_else(|| panic!("no row {metric}"));
+    t.floats(col).unwrap()[i]
+}
+
+#[test]
+fn validate_stage_on_a_generated_sample() {
+    let dir = sample_project("validate_stage");
+    let o = pipeline(&dir, &["run", "--stage", "validate"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cfg = Config::load(&dir.join("pipeline.toml")).unwrap();
+    for s in &cfg.subjects {
+        let ctx = StageCtx { cfg: &cfg, subject: s, dir: cfg.derived_dir().join(&s.id) };
+        for f in ["validation.parquet", "validation.csv", "validation.md", "curves.parquet", "summary.json"] {
+            assert!(ctx.out_path(validate::NAME, f).exists(), "{}: {f}\n{}", s.id, text(&o));
+        }
+        let t = Table::read_parquet(&validate::validation_path(&ctx)).unwrap();
+        let stats = Table::read_parquet(&cycles::stats_path(&ctx)).unwrap();
+        let all = stats.texts("trial").unwrap().iter().position(|x| x == "all").unwrap();
+        let stat = |c: &str| stats.floats(c).unwrap()[all];
+        // The measured cycles are the cycles stage's: same count, same mean cycle time and push %.
+        assert_eq!(value(&t, "cycles_found", "measured"), stat("n_cycles"));
+        assert!((value(&t, "cycle_time_s", "measured") - stat("mean_cycle_time_s")).abs() < 1e-12);
+        assert!((value(&t, "push_percent", "measured") - stat("mean_push_percent")).abs() < 1e-9);
+        // The sample's lever sweeps about −16° .. +16°.
+        let truth: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join(format!("raw/{}/propulsion.truth.json", s.id))).unwrap())
+                .unwrap();
+        let period = truth["mean_period_s"].as_f64().unwrap();
+        assert!((value(&t, "cycle_time_s", "measured") / period - 1.0).abs() < 0.02, "{}", s.id);
+        assert!((value(&t, "lever_angle_range", "measured").to_degrees() - 32.0).abs() < 4.0);
+        assert!(value(&t, "q_range.elbow_flex_r", "measured") > 0.0);
+        assert!(value(&t, "tau_max.elbow_flex_r", "measured").is_finite());
+        // The simulated side is consistent with its cycle count.
+        let n = value(&t, "cycles_found", "simulated");
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(validate::summary_json_path(&ctx)).unwrap()).unwrap();
+        assert_eq!(j["cycles_found"]["simulated"].as_f64().unwrap(), n);
+        assert_eq!(j["lever_length_source"], validate::LEVER_LENGTH_META);
+        assert!((j["lever_length_m"].as_f64().unwrap() - s.handle_distance_m).abs() < 1e-12);
+        if n == 0.0 {
+            assert!(value(&t, "cycle_time_s", "simulated").is_nan());
+        } else {
+            assert!(value(&t, "cycle_time_s", "simulated") > 0.0);
+            assert!(value(&t, "lever_shape_correlation", "difference").abs() <= 1.0);
+        }
+        let md = std::fs::read_to_string(validate::validation_path(&ctx).with_extension("md")).unwrap();
+        assert!(md.contains("| lever_angle_range | ° |"), "{md}");
+        eprintln!("{}: simulated cycles {n}\n{md}", s.id);
+    }
+    // The group tables (the CLI builds them after a run that includes envelopes).
+    let o = pipeline(&dir, &["run", "--stage", "envelopes"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("validation with"), "{}", text(&o));
+    let g = Table::read_parquet(&dir.join("derived/group/validation.parquet")).unwrap();
+    let i = g.texts("metric").unwrap().iter().position(|m| m == "cycle_time_s").unwrap();
+    assert_eq!(g.floats("n_subjects").unwrap().len(), g.n_rows());
+    assert!(g.floats("mean_measured").unwrap()[i] > 0.0);
+    assert!(dir.join("derived/group/validation.md").exists());
+    // Nothing to redo.
+    let o = pipeline(&dir, &["run", "--stage", "validate"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = pipeline(&dir, &["status"]);
+    let st = text(&o);
+    let lines: Vec<&str> = st.lines().filter(|l| l.trim_start().starts_with("validate ")).collect();
+    assert_eq!(lines.len(), cfg.subjects.len(), "{st}");
+    assert!(lines.iter().all(|l| l.trim_end().ends_with("fresh")), "{st}");
+}
