@@ -298,8 +298,9 @@ pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, String> {
 
 /// `bench optimize`: the paper's optimisation setting on the sample's seating (1.71 m, 57.6 kg,
 /// lever 0.375 m, 6° slope): `algorithm` ("ga": population 30, `generations` generations, or
-/// "cmaes" with the same evaluation budget), 1 s horizon at 1 ms, the paper's torque limits, the
-/// search started around the hand-tuned set, seed 1. Fitness in parallel on rayon's pool (set
+/// "cmaes" with the same evaluation budget), 1 s horizon at 1 ms, the paper's torque limits, two
+/// completed cycles required (the shipped pipeline.toml's objective), the search started around the
+/// hand-tuned set, seed 1. Fitness in parallel on rayon's pool (set
 /// RAYON_NUM_THREADS to choose the cores). Prints wall time, evaluations, the criterion before
 /// and after, and a RESULT line (`optimize_paper`, s).
 pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal: bool) -> Result<String, String> {
@@ -322,7 +323,7 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
         genome: g.clone(),
         base: cp,
         horizon_s: 1.0,
-        objective: problem::ObjectiveConfig::default(),
+        objective: problem::ObjectiveConfig { min_cycles: 2, ..Default::default() },
     };
     let ga = crate::optim::ga::GaConfig { generations, ..Default::default() };
     let init = crate::optim::initial_population(g.len(), ga.population, Some(&seed_point), 0.05, 1);
@@ -335,10 +336,17 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
     let out = crate::stages::optimize::run_search(&problem, search, None).map_err(|e| e.to_string())?;
     let wall = t.elapsed().as_secs_f64();
     let h = &out.search.history;
+    let milestones: Vec<String> = (0..=10)
+        .map(|k| {
+            let r = &h[(k * (h.len() - 1)) / 10];
+            format!("{}:{:.1}", r.evaluations, r.best_so_far)
+        })
+        .collect();
     Ok(format!(
-        "{} {} genes, {} evaluations of 1.0 s at 1 ms on {} threads: {:.2} s wall ({:.2} ms per evaluation per \
+        "best so far (evaluations:I): {}\n{} {} genes, {} evaluations of 1.0 s at 1 ms on {} threads: {:.2} s wall ({:.2} ms per evaluation per \
          thread); I {:.1} -> {:.1} J/m, {} cycles, lever {:.0}..{:.0} deg\n\
          RESULT|propel|arms14_lever|optimize_paper_{}|{:.3}|{:.3}|s|paper setting: 30 x {} generations x 1 s at 1 ms",
+        milestones.join(" "),
         alg.name(),
         g.len(),
         out.search.evaluations(),

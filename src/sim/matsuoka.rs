@@ -186,9 +186,23 @@ pub fn step(p: &OscillatorParams, x: &mut OscillatorState, feed: f64, dt: f64) {
     if !(dt.is_finite() && dt > 0.0) {
         return;
     }
+    step_weighted(p, &weights(p, dt), x, feed);
+}
+
+/// The ETD2RK weights (phi, psi) of τ1, τ2 and τ′ for a step `dt`: `[phi1, psi1, phi2, psi2,
+/// phia, psia]` ([`step`] computes them every call; [`OscillatorBank`] caches them per dt).
+#[inline]
+fn weights(p: &OscillatorParams, dt: f64) -> [f64; 6] {
     let (phi1, psi1) = etd_weights(dt, p.tau1_s);
     let (phi2, psi2) = etd_weights(dt, p.tau2_s);
     let (phia, psia) = etd_weights(dt, p.tau_adapt_s);
+    [phi1, psi1, phi2, psi2, phia, psia]
+}
+
+/// [`step`] with precomputed [`weights`].
+#[inline]
+fn step_weighted(p: &OscillatorParams, w: &[f64; 6], x: &mut OscillatorState, feed: f64) {
+    let [phi1, psi1, phi2, psi2, phia, psia] = *w;
     let n0 = inputs(p, x, feed);
     // Predictor (exponential Euler): x + phi (N(x) − x), exact for constant N.
     let a = OscillatorState {
@@ -208,10 +222,20 @@ pub fn step(p: &OscillatorParams, x: &mut OscillatorState, feed: f64, dt: f64) {
 }
 
 /// One Matsuoka oscillator per joint: parameters and states, stepped together.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct OscillatorBank {
     params: Vec<OscillatorParams>,
     states: Vec<OscillatorState>,
+    /// ETD2 weights of each oscillator for the step `weights_dt` (NaN: not computed yet).
+    weights: Vec<[f64; 6]>,
+    weights_dt: f64,
+}
+
+/// Banks are equal when their parameters and states are (the weight cache is derived from them).
+impl PartialEq for OscillatorBank {
+    fn eq(&self, other: &Self) -> bool {
+        self.params == other.params && self.states == other.states
+    }
 }
 
 impl OscillatorBank {
@@ -236,7 +260,8 @@ impl OscillatorBank {
         for (i, p) in params.iter().enumerate() {
             p.validate().map_err(|e| format!("oscillator {i}: {e}"))?;
         }
-        Ok(Self { params, states })
+        let weights = vec![[f64::NAN; 6]; params.len()];
+        Ok(Self { params, states, weights, weights_dt: f64::NAN })
     }
 
     /// Number of oscillators.
@@ -264,6 +289,11 @@ impl OscillatorBank {
             .get_mut(index)
             .ok_or_else(|| format!("oscillator index {index} out of range; the bank has {n} oscillators"))?;
         *slot = params;
+        if let Some(w) = self.weights.get_mut(index)
+            && self.weights_dt.is_finite()
+        {
+            *w = weights(&params, self.weights_dt);
+        }
         Ok(())
     }
 
@@ -281,9 +311,20 @@ impl OscillatorBank {
     /// (dimensionless). `feeds` should have [`OscillatorBank::len`] entries: extra entries are ignored
     /// and missing ones are taken as 0. No allocation.
     pub fn step_all(&mut self, feeds: &[f64], dt: f64) {
-        for (i, (p, x)) in self.params.iter().zip(self.states.iter_mut()).enumerate() {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        // The weights depend only on the time constants and dt: computed once per dt (and per
+        // parameter change) instead of three exponentials per oscillator and step; same numbers.
+        if dt != self.weights_dt {
+            for (w, p) in self.weights.iter_mut().zip(&self.params) {
+                *w = weights(p, dt);
+            }
+            self.weights_dt = dt;
+        }
+        for (i, ((p, x), w)) in self.params.iter().zip(self.states.iter_mut()).zip(&self.weights).enumerate() {
             let feed = feeds.get(i).copied().unwrap_or(0.0);
-            step(p, x, feed, dt);
+            step_weighted(p, w, x, feed);
         }
     }
 

@@ -46,6 +46,10 @@ pub struct TuneConfig {
     pub pivot_dx_m: Vec<f64>,
     /// Upward shift of both lever pivots, m; empty = [0].
     pub pivot_dy_m: Vec<f64>,
+    /// An explicit list of settings instead of the grid (`[[tune.settings]]` tables with any of
+    /// `lever_length_m`, `gear_ratio`, `pivot_dx_m`, `pivot_dy_m`; a missing key keeps the
+    /// subject's value). Not together with the grid lists.
+    pub settings: Vec<SettingSpec>,
     /// Search per setting (default "ga").
     pub algorithm: Algorithm,
     /// GA generations per setting (default 30; the population is `[optimize.ga] population`).
@@ -63,6 +67,7 @@ impl Default for TuneConfig {
             gear_ratio: Vec::new(),
             pivot_dx_m: Vec::new(),
             pivot_dy_m: Vec::new(),
+            settings: Vec::new(),
             algorithm: Algorithm::Ga,
             generations: 30,
             init_spread: 0.03,
@@ -83,6 +88,19 @@ impl TuneConfig {
         check("gear_ratio", &self.gear_ratio, 0.05, 20.0)?;
         check("pivot_dx_m", &self.pivot_dx_m, -0.3, 0.3)?;
         check("pivot_dy_m", &self.pivot_dy_m, -0.3, 0.3)?;
+        for (i, e) in self.settings.iter().enumerate() {
+            let opt = |v: Option<f64>| v.map(|x| vec![x]).unwrap_or_default();
+            check(&format!("settings[{i}].lever_length_m"), &opt(e.lever_length_m), 0.1, 1.0)?;
+            check(&format!("settings[{i}].gear_ratio"), &opt(e.gear_ratio), 0.05, 20.0)?;
+            check(&format!("settings[{i}].pivot_dx_m"), &opt(e.pivot_dx_m), -0.3, 0.3)?;
+            check(&format!("settings[{i}].pivot_dy_m"), &opt(e.pivot_dy_m), -0.3, 0.3)?;
+        }
+        let grid = [&self.lever_length_m, &self.gear_ratio, &self.pivot_dx_m, &self.pivot_dy_m];
+        if !self.settings.is_empty() && grid.iter().any(|v| !v.is_empty()) {
+            return Err("tune: give either the grid lists (lever_length_m, gear_ratio, pivot_dx_m, pivot_dy_m) \
+                        or [[tune.settings]], not both"
+                .into());
+        }
         if self.generations > 100_000 {
             return Err("tune.generations must be <= 100000".into());
         }
@@ -91,6 +109,16 @@ impl TuneConfig {
         }
         Ok(())
     }
+}
+
+/// One entry of `[[tune.settings]]`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SettingSpec {
+    pub lever_length_m: Option<f64>,
+    pub gear_ratio: Option<f64>,
+    pub pivot_dx_m: Option<f64>,
+    pub pivot_dy_m: Option<f64>,
 }
 
 /// One chair setting.
@@ -102,8 +130,21 @@ pub struct Setting {
     pub pivot_dy_m: f64,
 }
 
-/// The grid of `cfg` around a plant: lever length slowest, then gear ratio, pivot dx, pivot dy.
+/// The settings of `cfg` around a plant: the explicit list, else the grid (lever length slowest,
+/// then gear ratio, pivot dx, pivot dy).
 pub fn settings(cfg: &TuneConfig, plant: &crate::sim::plant::PlantParams) -> Vec<Setting> {
+    if !cfg.settings.is_empty() {
+        return cfg
+            .settings
+            .iter()
+            .map(|e| Setting {
+                lever_length_m: e.lever_length_m.unwrap_or(plant.lever_length_m),
+                gear_ratio: e.gear_ratio.unwrap_or(plant.gear_ratio),
+                pivot_dx_m: e.pivot_dx_m.unwrap_or(0.0),
+                pivot_dy_m: e.pivot_dy_m.unwrap_or(0.0),
+            })
+            .collect();
+    }
     let or = |v: &[f64], d: f64| if v.is_empty() { vec![d] } else { v.to_vec() };
     let mut out = Vec::new();
     for &l in &or(&cfg.lever_length_m, plant.lever_length_m) {
@@ -321,5 +362,38 @@ impl Stage for TuneStage {
             ),
             None => format!("{} settings; none propels the chair", results.len()),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::plant::PlantParams;
+
+    #[test]
+    fn grid_and_list_give_the_settings_in_order_and_apply_to_the_plant() {
+        let plant = PlantParams { lever_length_m: 0.38, gear_ratio: 1.0, ..Default::default() };
+        let cfg = TuneConfig { lever_length_m: vec![0.3, 0.4], gear_ratio: vec![1.0, 1.5], ..Default::default() };
+        let g = settings(&cfg, &plant);
+        let got: Vec<(f64, f64)> = g.iter().map(|s| (s.lever_length_m, s.gear_ratio)).collect();
+        assert_eq!(got, vec![(0.3, 1.0), (0.3, 1.5), (0.4, 1.0), (0.4, 1.5)]);
+        assert_eq!(settings(&TuneConfig::default(), &plant).len(), 1, "empty grid = the subject's chair");
+        let list = TuneConfig {
+            settings: vec![
+                SettingSpec { gear_ratio: Some(2.0), ..Default::default() },
+                SettingSpec { lever_length_m: Some(0.45), pivot_dy_m: Some(0.02), ..Default::default() },
+            ],
+            ..Default::default()
+        };
+        let l = settings(&list, &plant);
+        assert_eq!((l[0].lever_length_m, l[0].gear_ratio), (0.38, 2.0));
+        assert_eq!((l[1].lever_length_m, l[1].pivot_dy_m), (0.45, 0.02));
+        let p = apply(&plant, &l[1]);
+        assert_eq!(p.lever_com_m, 0.225);
+        assert!((p.lever_inertia_kgm2 - p.lever_mass_kg * 0.45f64.powi(2) / 3.0).abs() < 1e-15, "uniform rod m L²/3");
+        assert_eq!(p.pivot_m[0][1], plant.pivot_m[0][1] + 0.02);
+        assert_eq!(p.pivot_m[1][1], plant.pivot_m[1][1] + 0.02);
+        assert!(TuneConfig { lever_length_m: vec![0.3], ..list.clone() }.validate().is_err());
+        assert!(TuneConfig { lever_length_m: vec![2.0], ..Default::default() }.validate().is_err());
     }
 }

@@ -112,8 +112,8 @@ fn rms_vs_truth(d: &Path, subjects: &[&str], stage_file: &str, prefix: &str) -> 
     out
 }
 
-/// The whole measurement chain on the shipped sample (`pipeline run`: ingest, preprocess, model,
-/// ik, id, cycles, envelopes) against the generator's truth: joint angles within 1° RMS, joint
+/// The whole measurement chain on the shipped sample (`pipeline run --stage envelopes`: ingest,
+/// preprocess, model, ik, id, cycles, envelopes) against the generator's truth: joint angles within 1° RMS, joint
 /// torques within 1 N·m RMS and 5 % of their range, for every joint of every subject (the cycle
 /// figures are checked in cycles_stage.rs); then the standalone `pipeline ik`.
 #[test]
@@ -129,7 +129,8 @@ fn measurement_chain_on_the_shipped_sample_matches_the_truth() {
             std::fs::copy(e.path(), dst.join(e.file_name())).unwrap();
         }
     }
-    let o = pipeline(&d, &["run"]);
+    // The measurement stages only (the optimizer's paper budget is for release builds).
+    let o = pipeline(&d, &["run", "--stage", "envelopes"]);
     assert!(o.status.success(), "{}", text(&o));
     let rms = rms_vs_truth(&d, &subjects, "ik/propulsion.parquet", "q.");
     assert_eq!(rms.len(), 70);

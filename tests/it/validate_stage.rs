@@ -21,6 +21,7 @@ fn validate_stage_on_a_generated_sample() {
     let dir = sample_project("validate_stage");
     let o = pipeline(&dir, &["run", "--stage", "validate"]);
     assert!(o.status.success(), "{}", text(&o));
+    let first = text(&o);
     let cfg = Config::load(&dir.join("pipeline.toml")).unwrap();
     for s in &cfg.subjects {
         let ctx = StageCtx { cfg: &cfg, subject: s, dir: cfg.derived_dir().join(&s.id) };
@@ -61,10 +62,12 @@ fn validate_stage_on_a_generated_sample() {
         assert!(md.contains("| lever_angle_range | ° |"), "{md}");
         eprintln!("{}: simulated cycles {n}\n{md}", s.id);
     }
-    // The group tables (the CLI builds them after a run that includes envelopes).
+    // The group tables (the CLI builds them after a run that includes envelopes, which validate
+    // has upstream); a later envelopes run finds them fresh.
+    assert!(first.contains("validation with"), "{first}");
     let o = pipeline(&dir, &["run", "--stage", "envelopes"]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("validation with"), "{}", text(&o));
+    assert!(text(&o).contains("group: fresh"), "{}", text(&o));
     let g = Table::read_parquet(&dir.join("derived/group/validation.parquet")).unwrap();
     let i = g.texts("metric").unwrap().iter().position(|m| m == "cycle_time_s").unwrap();
     assert_eq!(g.floats("n_subjects").unwrap().len(), g.n_rows());
