@@ -17,7 +17,7 @@
 //! an uninterrupted run gives. Checkpoints are removed when the stage succeeds.
 //!
 //! Outputs in derived/<s>/optimize/:
-//! * `convergence.parquet` + `.csv`: one row per algorithm and generation (`algorithm, restart,
+//! * `convergence.parquet` + `.csv`: one row per algorithm and generation (`algorithm, seed, restart,
 //!   generation, evaluations, best_so_far, best, mean, worst, sigma`), fitness in the cost's unit;
 //! * `best.json`: the best parameters (gene names, SI values and unit coordinates), the seed, the
 //!   algorithm that found them and their evaluation over the horizon;
@@ -46,7 +46,7 @@ use std::path::{Path, PathBuf};
 pub struct OptimizeStage;
 
 pub const NAME: &str = "optimize";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// Where the search starts.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
@@ -254,14 +254,16 @@ pub fn start_points(cfg: &OptimizeConfig, genome: &Genome, seeds: &[Vec<f64>], s
     }
 }
 
-/// The convergence table of several searches.
+/// The convergence table of several searches (with each search's seed).
 pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
     let mut t = Table::new("optimizer convergence");
     let mut alg = Vec::new();
+    let mut seeds = Vec::new();
     let mut cols: [Vec<f64>; 8] = Default::default();
     for (label, s) in searches {
         for r in &s.history {
             alg.push(label.to_string());
+            seeds.push(s.seed as i64);
             let v = [
                 r.restart as f64,
                 r.generation as f64,
@@ -280,6 +282,7 @@ pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
     let names = ["restart", "generation", "evaluations", "best_so_far", "best", "mean", "worst", "sigma"];
     // Columns of equal length by construction: adding them cannot fail.
     let _ = t.add_text("algorithm", alg);
+    let _ = t.add_int("seed", seeds);
     for (n, c) in names.iter().zip(cols) {
         let _ = t.add_float(n, c);
     }

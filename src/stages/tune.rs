@@ -1,7 +1,8 @@
 //! `tune` (also `pipeline tune --subject ID`): virtual wheelchair fitting. For every chair setting
 //! of the `[tune]` grid (lever length × gear ratio × pivot position: the cartesian product of the
 //! lists; an empty list keeps the subject's value) the controller is re-optimised for that chair
-//! and the settings are compared by the optimizer's criterion (energy per distance, J/m, by
+//! (the subject's own chair is added unless `include_current = false`), and the settings are
+//! compared by the optimizer's criterion (energy per distance, J/m, by
 //! default) and the other costs; the setting with the lowest criterion among those that propel
 //! the chair through the required cycles is recommended.
 //!
@@ -32,7 +33,7 @@ use serde_json::json;
 pub struct TuneStage;
 
 pub const NAME: &str = "tune";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// The `[tune]` section of pipeline.toml.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -58,6 +59,9 @@ pub struct TuneConfig {
     pub init_spread: f64,
     /// Base seed (default 1); setting i uses seed + i.
     pub seed: u64,
+    /// Add the subject's own chair to the settings when it is not among them (default true), so
+    /// the recommendation is compared with the current chair re-optimised on the same budget.
+    pub include_current: bool,
 }
 
 impl Default for TuneConfig {
@@ -72,6 +76,7 @@ impl Default for TuneConfig {
             generations: 30,
             init_spread: 0.03,
             seed: 1,
+            include_current: true,
         }
     }
 }
@@ -131,8 +136,31 @@ pub struct Setting {
 }
 
 /// The settings of `cfg` around a plant: the explicit list, else the grid (lever length slowest,
-/// then gear ratio, pivot dx, pivot dy).
+/// then gear ratio, pivot dx, pivot dy); then, with `include_current`, the plant's own setting
+/// when it is not among them.
 pub fn settings(cfg: &TuneConfig, plant: &crate::sim::plant::PlantParams) -> Vec<Setting> {
+    let mut out = listed_settings(cfg, plant);
+    let current = Setting {
+        lever_length_m: plant.lever_length_m,
+        gear_ratio: plant.gear_ratio,
+        pivot_dx_m: 0.0,
+        pivot_dy_m: 0.0,
+    };
+    if cfg.include_current && !out.iter().any(|s| is_current(s, plant)) {
+        out.push(current);
+    }
+    out
+}
+
+/// True for the plant's own setting.
+pub fn is_current(s: &Setting, plant: &crate::sim::plant::PlantParams) -> bool {
+    (s.lever_length_m - plant.lever_length_m).abs() < 1e-9
+        && (s.gear_ratio - plant.gear_ratio).abs() < 1e-12
+        && s.pivot_dx_m == 0.0
+        && s.pivot_dy_m == 0.0
+}
+
+fn listed_settings(cfg: &TuneConfig, plant: &crate::sim::plant::PlantParams) -> Vec<Setting> {
     if !cfg.settings.is_empty() {
         return cfg
             .settings
@@ -317,12 +345,7 @@ impl Stage for TuneStage {
         let cp = ctx.out_path(NAME, "convergence.parquet");
         out.write(cp.clone(), |tmp| conv.write_parquet(tmp).map_err(err))?;
         out.write_bytes(cp.with_extension("csv"), conv.to_csv().as_bytes())?;
-        let current = results.iter().position(|r| {
-            (r.setting.lever_length_m - base.plant.lever_length_m).abs() < 1e-9
-                && (r.setting.gear_ratio - base.plant.gear_ratio).abs() < 1e-12
-                && r.setting.pivot_dx_m == 0.0
-                && r.setting.pivot_dy_m == 0.0
-        });
+        let current = results.iter().position(|r| is_current(&r.setting, &base.plant));
         let rec_json = match rec {
             Some(i) => {
                 let r = &results[i];
@@ -376,7 +399,11 @@ mod tests {
         let cfg = TuneConfig { lever_length_m: vec![0.3, 0.4], gear_ratio: vec![1.0, 1.5], ..Default::default() };
         let g = settings(&cfg, &plant);
         let got: Vec<(f64, f64)> = g.iter().map(|s| (s.lever_length_m, s.gear_ratio)).collect();
-        assert_eq!(got, vec![(0.3, 1.0), (0.3, 1.5), (0.4, 1.0), (0.4, 1.5)]);
+        // The grid, then the subject's own chair (0.38 m, G 1), which the grid lacks.
+        assert_eq!(got, vec![(0.3, 1.0), (0.3, 1.5), (0.4, 1.0), (0.4, 1.5), (0.38, 1.0)]);
+        assert_eq!(settings(&TuneConfig { include_current: false, ..cfg.clone() }, &plant).len(), 4);
+        let with = TuneConfig { lever_length_m: vec![0.38, 0.4], ..Default::default() };
+        assert_eq!(settings(&with, &plant).len(), 2, "the current chair is in the grid already");
         assert_eq!(settings(&TuneConfig::default(), &plant).len(), 1, "empty grid = the subject's chair");
         let list = TuneConfig {
             settings: vec![
@@ -385,7 +412,7 @@ mod tests {
             ],
             ..Default::default()
         };
-        let l = settings(&list, &plant);
+        let l = settings(&TuneConfig { include_current: false, ..list.clone() }, &plant);
         assert_eq!((l[0].lever_length_m, l[0].gear_ratio), (0.38, 2.0));
         assert_eq!((l[1].lever_length_m, l[1].pivot_dy_m), (0.45, 0.02));
         let p = apply(&plant, &l[1]);

@@ -1,5 +1,5 @@
 //! The optimize and tune stages on the small generated sample (quick budget: GA 8 x 3
-//! generations, CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths), run by
+//! generations, CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths + the subject's own), run by
 //! the binary with 1 and then 2 worker threads.
 
 use crate::util::{sample_project, text};
@@ -73,18 +73,24 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     assert!((w1 - w2).abs() < 1e-9 * w1.abs().max(1.0), "{w1} vs {w2}");
 
     // Tune: one row per lever length, exactly one recommended: the valid row of lowest fitness.
+    // The grid's two lengths, then the subject's own chair (not in the grid), re-optimised alike.
+    let cfg = propel::config::Config::load(&d.join("pipeline.toml")).unwrap();
+    let own = cfg.subject("S01").unwrap().handle_distance_m;
     let (h, rows) = csv(&tune.join("settings.csv"));
-    assert_eq!(rows.len(), 2);
+    assert_eq!(rows.len(), 3);
     let lengths: Vec<f64> = rows.iter().map(|r| r[col(&h, "lever_length_m")].parse().unwrap()).collect();
-    assert_eq!(lengths, vec![0.33, 0.43]);
+    assert_eq!(lengths, vec![0.33, 0.43, own]);
     let fit: Vec<f64> = rows.iter().map(|r| r[col(&h, "fitness")].parse().unwrap()).collect();
     let valid: Vec<bool> = rows.iter().map(|r| r[col(&h, "valid")] == "1").collect();
     let rec: Vec<bool> = rows.iter().map(|r| r[col(&h, "recommended")] == "1").collect();
-    let want = (0..2).filter(|&i| valid[i]).min_by(|&i, &j| fit[i].total_cmp(&fit[j]));
+    let want = (0..3).filter(|&i| valid[i]).min_by(|&i, &j| fit[i].total_cmp(&fit[j]));
     assert_eq!(rec.iter().position(|r| *r), want, "{fit:?} {valid:?}");
     let recj: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tune.join("recommendation.json")).unwrap()).unwrap();
     assert_eq!(recj["recommended"].as_u64().map(|v| v as usize), want);
+    if want.is_some() {
+        assert_eq!(recj["against_current"]["setting"], 2, "{recj}");
+    }
 
     // Same seed, 2 threads, everything recomputed: identical bytes.
     let keep: Vec<(std::path::PathBuf, Vec<u8>)> = [
