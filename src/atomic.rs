@@ -76,10 +76,38 @@ pub fn sweep_temporaries(dir: &Path) {
     let Ok(rd) = std::fs::read_dir(dir) else { return };
     for e in rd.flatten() {
         let p = e.path();
-        if p.is_dir() {
+        let tagged = e.file_name().to_string_lossy().contains(TMP_TAG);
+        if p.is_dir() && tagged {
+            // A scratch folder of a killed run (e.g. the report stage's figure drafts).
+            std::fs::remove_dir_all(&p).ok();
+        } else if p.is_dir() {
             sweep_temporaries(&p);
-        } else if e.file_name().to_string_lossy().contains(TMP_TAG) {
+        } else if tagged {
             std::fs::remove_file(&p).ok();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Tagged files and tagged scratch folders (with whatever they hold) go; everything else stays.
+    #[test]
+    fn sweep_removes_tagged_files_and_folders_only() {
+        let d = std::env::temp_dir().join(format!("propel-sweep-{}", std::process::id()));
+        let sub = d.join("figures");
+        std::fs::create_dir_all(&sub).unwrap();
+        let keep = sub.join("lever.svg");
+        std::fs::write(&keep, b"x").unwrap();
+        let tmp_file = temp_path(&sub.join("lever.png"));
+        std::fs::write(&tmp_file, b"x").unwrap();
+        let tmp_dir = temp_path(&sub.join("lever.figdraft"));
+        std::fs::create_dir_all(&tmp_dir).unwrap();
+        std::fs::write(tmp_dir.join("lever.svg"), b"draft").unwrap();
+        sweep_temporaries(&d);
+        assert!(keep.is_file());
+        assert!(!tmp_file.exists() && !tmp_dir.exists());
+        std::fs::remove_dir_all(&d).ok();
     }
 }

@@ -67,7 +67,7 @@ pub enum Command {
         #[arg(long, default_value_t = 240.0)]
         smartwheel_rate_hz: f64,
     },
-    /// Remove derived outputs (all subjects, or the chosen ones).
+    /// Remove derived outputs and reports (all subjects, or the chosen ones).
     Clean {
         #[arg(long = "subject", short = 's')]
         subjects: Vec<String>,
@@ -489,14 +489,16 @@ fn dispatch(cli: Cli) -> i32 {
             let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
             let Some(subs) = usage_ok(pick_subjects(&cfg, &subjects)) else { return EXIT_USAGE };
             for s in subs {
-                let d = cfg.derived_dir().join(&s.id);
-                if d.exists() {
-                    if let Err(e) = std::fs::remove_dir_all(&d) {
-                        eprintln!("error: cannot remove {}: {e}", d.display());
-                        return EXIT_FAILED;
-                    }
-                    if !quiet {
-                        println!("removed {}", d.display());
+                // The subject's stage outputs and its report (written by the report stage).
+                for d in [cfg.derived_dir().join(&s.id), cfg.reports_dir().join(&s.id)] {
+                    if d.exists() {
+                        if let Err(e) = std::fs::remove_dir_all(&d) {
+                            eprintln!("error: cannot remove {}: {e}", d.display());
+                            return EXIT_FAILED;
+                        }
+                        if !quiet {
+                            println!("removed {}", d.display());
+                        }
                     }
                 }
             }

@@ -16,6 +16,7 @@ pub mod model;
 pub mod optim;
 pub mod parquet_io;
 pub mod readers;
+pub mod report;
 pub mod series;
 pub mod signal;
 pub mod sim;

@@ -18,6 +18,7 @@ pub mod manifest;
 pub mod model;
 pub mod optimize;
 pub mod preprocess;
+pub mod report;
 pub mod tune;
 pub mod validate;
 
@@ -147,6 +148,7 @@ pub fn all_stages() -> Vec<Box<dyn Stage>> {
         Box::new(optimize::OptimizeStage),
         Box::new(validate::ValidateStage),
         Box::new(tune::TuneStage),
+        Box::new(report::ReportStage),
     ]
 }
 
@@ -297,6 +299,7 @@ fn selected(stages: &[Box<dyn Stage>], only: &[String]) -> Vec<bool> {
 pub fn run_subject(cfg: &Config, subject: &Subject, opts: &RunOptions, on_stage: &dyn Fn(&str)) -> Vec<StageOutcome> {
     let dir = cfg.derived_dir().join(&subject.id);
     crate::atomic::sweep_temporaries(&dir);
+    crate::atomic::sweep_temporaries(&cfg.reports_dir().join(&subject.id));
     let ctx = StageCtx { cfg, subject, dir: dir.clone() };
     let mut manifest = Manifest::load(&dir);
     let mut hasher = Hasher::new(manifest.known_records());

@@ -15,6 +15,7 @@ mod pipeline_cli;
 mod preprocess;
 mod pyarrow_readback;
 mod real_data;
+mod report_stage;
 mod sim;
 mod synth;
 mod util;

@@ -1,0 +1,3 @@
+//! Reports (issue 7): figure style and writers.
+
+pub mod plot;

@@ -1,0 +1,289 @@
+//! Publication line figures with plotters: one style for every figure (the shipped DejaVu Sans, so
+//! a fresh machine lays out text the same; the Okabe–Ito colour-blind-safe palette; axis labels
+//! with units), written as SVG and PNG side by side.
+//!
+//! Sizes: one journal column is 89 mm, two columns 183 mm. The SVG is 1 px = 0.25 mm (356 × 267 px
+//! or 732 × 366 px); the PNG is drawn at 3× that (≈ 300 dpi at print size).
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Okabe & Ito (2008) colour-blind-safe palette (black first, yellow last: least visible on white).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 0, 0),
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(230, 159, 0),
+    RGBColor(240, 228, 66),
+];
+
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
+
+fn register_font() -> Result<(), String> {
+    REGISTERED
+        .get_or_init(|| {
+            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+                .map_err(|_| "the shipped font assets/fonts/DejaVuSans.ttf could not be loaded".to_string())
+        })
+        .clone()
+}
+
+/// Figure width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Width {
+    /// One journal column (89 mm).
+    Single,
+    /// Two columns (183 mm).
+    Double,
+}
+
+impl Width {
+    /// SVG size in px (1 px = 0.25 mm).
+    pub fn svg_px(self) -> (u32, u32) {
+        match self {
+            Width::Single => (356, 267),
+            Width::Double => (732, 366),
+        }
+    }
+}
+
+/// One line, optionally with a band (e.g. mean ± SD) and markers.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// Lower and upper band edges at `x` (same length), drawn as a translucent area.
+    pub band: Option<(Vec<f64>, Vec<f64>)>,
+    /// Draw points at the samples.
+    pub points: bool,
+    /// Palette index.
+    pub colour: usize,
+    /// Dashed line.
+    pub dashed: bool,
+}
+
+impl Series {
+    pub fn line(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>, colour: usize) -> Self {
+        Series { label: label.into(), x, y, band: None, points: false, colour, dashed: false }
+    }
+}
+
+/// A line figure: title, axis labels (with units), series; optional log y axis.
+#[derive(Debug, Clone)]
+pub struct LineFigure {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub width: Width,
+    pub log_y: bool,
+}
+
+/// Finite (x, y) pairs of a series (NaN samples are gaps and are dropped).
+fn finite_pairs(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
+    x.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect()
+}
+
+fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && (!log || *v > 0.0))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if !lo.is_finite() {
+        return None;
+    }
+    if log {
+        let (l, h) = (lo.log10(), hi.log10());
+        let pad = ((h - l) * 0.05).max(0.02);
+        return Some((10f64.powf(l - pad), 10f64.powf(h + pad)));
+    }
+    let pad = if hi > lo { (hi - lo) * 0.05 } else { lo.abs().max(1.0) * 0.05 };
+    Some((lo - pad, hi + pad))
+}
+
+impl LineFigure {
+    /// Writes `<stem>.svg` and `<stem>.png`; returns both paths. Errors when no series has a finite
+    /// point (an empty figure is not written) or on I/O.
+    pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, String> {
+        register_font()?;
+        let all_x = self.series.iter().flat_map(|s| s.x.iter().copied());
+        let xr = range(all_x, false).ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
+        let all_y = self.series.iter().flat_map(|s| {
+            let b = s.band.iter().flat_map(|(lo, hi)| lo.iter().chain(hi.iter()).copied());
+            s.y.iter().copied().chain(b).collect::<Vec<_>>()
+        });
+        let yr = range(all_y, self.log_y).ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
+        if let Some(d) = stem.parent() {
+            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        }
+        let svg = stem.with_extension("svg");
+        let png = stem.with_extension("png");
+        let (w, h) = self.width.svg_px();
+        {
+            let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
+            self.draw(&root, xr, yr, 1.0).map_err(|e| format!("{}: {e}", svg.display()))?;
+            root.present().map_err(|e| format!("{}: {e}", svg.display()))?;
+        }
+        {
+            let root = BitMapBackend::new(&png, (3 * w, 3 * h)).into_drawing_area();
+            self.draw(&root, xr, yr, 3.0).map_err(|e| format!("{}: {e}", png.display()))?;
+            root.present().map_err(|e| format!("{}: {e}", png.display()))?;
+        }
+        Ok(vec![svg, png])
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        xr: (f64, f64),
+        yr: (f64, f64),
+        scale: f64,
+    ) -> Result<(), Box<dyn std::error::Error + 'static>>
+    where
+        DB::ErrorType: 'static,
+    {
+        let px = |v: f64| (v * scale).round() as u32;
+        let font = |size: f64| ("sans-serif", size * scale).into_font();
+        root.fill(&WHITE)?;
+        let mut builder = ChartBuilder::on(root);
+        builder
+            .caption(&self.title, font(11.0))
+            .margin(px(6.0))
+            .x_label_area_size(px(30.0))
+            .y_label_area_size(px(44.0));
+        let line_w = px(1.2).max(1);
+        if self.log_y {
+            let mut chart = builder.build_cartesian_2d(xr.0..xr.1, (yr.0..yr.1).log_scale())?;
+            chart
+                .configure_mesh()
+                .x_desc(&self.x_label)
+                .y_desc(&self.y_label)
+                .label_style(font(8.0))
+                .axis_desc_style(font(9.0))
+                .light_line_style(WHITE)
+                .draw()?;
+            for s in &self.series {
+                let c = PALETTE[s.colour % PALETTE.len()];
+                let pts = finite_pairs(&s.x, &s.y);
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(line_w)))?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+                if s.points {
+                    chart.draw_series(pts.iter().map(|p| Circle::new(*p, px(2.0), c.filled())))?;
+                }
+            }
+            chart.configure_series_labels().label_font(font(8.0)).border_style(BLACK).background_style(WHITE).draw()?;
+            return Ok(());
+        }
+        let mut chart = builder.build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(font(8.0))
+            .axis_desc_style(font(9.0))
+            .light_line_style(WHITE)
+            .draw()?;
+        for s in &self.series {
+            let c = PALETTE[s.colour % PALETTE.len()];
+            if let Some((lo, hi)) = &s.band {
+                let upper = finite_pairs(&s.x, hi);
+                let mut lower = finite_pairs(&s.x, lo);
+                lower.reverse();
+                let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
+                if poly.len() >= 3 {
+                    chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))?;
+                }
+            }
+            let pts = finite_pairs(&s.x, &s.y);
+            let style = c.stroke_width(line_w);
+            let series = if s.dashed {
+                // Dashes: every other segment of ~2 % of the x range.
+                let seg = (xr.1 - xr.0) * 0.02;
+                let mut parts: Vec<Vec<(f64, f64)>> = Vec::new();
+                let mut cur: Vec<(f64, f64)> = Vec::new();
+                for p in &pts {
+                    let on = (((p.0 - xr.0) / seg).floor() as i64) % 2 == 0;
+                    if on {
+                        cur.push(*p);
+                    } else if !cur.is_empty() {
+                        parts.push(std::mem::take(&mut cur));
+                    }
+                }
+                if !cur.is_empty() {
+                    parts.push(cur);
+                }
+                chart.draw_series(parts.into_iter().map(|p| PathElement::new(p, style)))?
+            } else {
+                chart.draw_series(LineSeries::new(pts.clone(), style))?
+            };
+            series
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+            if s.points {
+                chart.draw_series(pts.iter().map(|p| Circle::new(*p, px(2.0), c.filled())))?;
+            }
+        }
+        chart.configure_series_labels().label_font(font(8.0)).border_style(BLACK).background_style(WHITE).draw()?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A figure with a band, a dashed line, points and a log axis writes a well-formed SVG holding
+    /// its title, axis labels and one path per line, and a PNG of 3× the SVG size.
+    #[test]
+    fn figures_are_valid_svg_and_png_with_their_labels() {
+        let dir = std::env::temp_dir().join(format!("propel-plot-{}", std::process::id()));
+        let x: Vec<f64> = (0..=100).map(f64::from).collect();
+        let y: Vec<f64> = x.iter().map(|v| (v / 100.0 * std::f64::consts::TAU).sin()).collect();
+        let mut s = Series::line("mean", x.clone(), y.clone(), 1);
+        s.band = Some((y.iter().map(|v| v - 0.2).collect(), y.iter().map(|v| v + 0.2).collect()));
+        let mut d = Series::line("simulated", x.clone(), y.iter().map(|v| 0.5 * v).collect(), 2);
+        d.dashed = true;
+        let f = LineFigure {
+            title: "Lever angle".into(),
+            x_label: "cycle (%)".into(),
+            y_label: "angle (°)".into(),
+            series: vec![s, d],
+            width: Width::Single,
+            log_y: false,
+        };
+        let out = f.write(&dir.join("lever")).unwrap();
+        let svg = std::fs::read_to_string(&out[0]).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{}", &svg[..80]);
+        for t in ["Lever angle", "cycle (%)", "angle (°)", "mean", "simulated"] {
+            assert!(svg.contains(t), "SVG lacks {t}");
+        }
+        let png = std::fs::read(&out[1]).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let w = u32::from_be_bytes([png[16], png[17], png[18], png[19]]);
+        let h = u32::from_be_bytes([png[20], png[21], png[22], png[23]]);
+        assert_eq!((w, h), (3 * 356, 3 * 267));
+        let g = LineFigure {
+            title: "Convergence".into(),
+            x_label: "evaluations".into(),
+            y_label: "I (J/m)".into(),
+            series: vec![Series {
+                points: true,
+                ..Series::line("GA", x.clone(), x.iter().map(|v| 1000.0 / (1.0 + v)).collect(), 1)
+            }],
+            width: Width::Double,
+            log_y: true,
+        };
+        assert!(g.write(&dir.join("conv")).is_ok());
+        let empty = LineFigure { series: vec![Series::line("none", vec![f64::NAN], vec![1.0], 0)], ..g };
+        assert!(empty.write(&dir.join("empty")).unwrap_err().contains("no finite data"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
