@@ -133,6 +133,11 @@ pub trait Stage: Sync {
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError>;
     /// Runs the stage; returns a one-line summary.
     fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError>;
+    /// Files the stage keeps across killed runs to resume from (e.g. the optimizer's checkpoints).
+    /// They are not outputs: the runner removes them once the stage is fresh (skipped or done).
+    fn resume_files(&self, _ctx: &StageCtx) -> Vec<PathBuf> {
+        Vec::new()
+    }
 }
 
 /// All stages, in pipeline order.
@@ -319,6 +324,10 @@ pub fn run_subject(cfg: &Config, subject: &Subject, opts: &RunOptions, on_stage:
         }
         let (fresh, planned) = evaluate(stage.as_ref(), &ctx, manifest.stages.get(stage.name()), &mut hasher);
         if !fresh.needs_run() && !opts.force {
+            // A killed forced re-run may have left resume state behind; the stage is fresh.
+            for f in stage.resume_files(&ctx) {
+                std::fs::remove_file(f).ok();
+            }
             outcomes.push(StageOutcome { stage: stage.name(), action: Action::Skipped });
             continue;
         }
@@ -328,6 +337,10 @@ pub fn run_subject(cfg: &Config, subject: &Subject, opts: &RunOptions, on_stage:
         };
         if matches!(action, Action::Failed(_)) {
             broken.push(stage.name());
+        } else {
+            for f in stage.resume_files(&ctx) {
+                std::fs::remove_file(f).ok();
+            }
         }
         outcomes.push(StageOutcome { stage: stage.name(), action });
     }

@@ -14,7 +14,8 @@
 //! evaluations unless `[optimize.cmaes] max_evaluations` says otherwise). After every generation
 //! the search is checkpointed to derived/<s>/optimize/checkpoint.<alg>.json (with a key of the
 //! stage version, the config and the model): a killed run resumes there and ends with the result
-//! an uninterrupted run gives. Checkpoints are removed when the stage succeeds.
+//! an uninterrupted run gives. The runner removes the checkpoints once the stage is fresh
+//! ([`super::Stage::resume_files`]).
 //!
 //! Outputs in derived/<s>/optimize/:
 //! * `convergence.parquet` + `.csv`: one row per algorithm and generation (`algorithm, seed, restart,
@@ -341,7 +342,16 @@ fn eval_json(e: &Evaluation) -> serde_json::Value {
     serde_json::to_value(e).unwrap_or_default()
 }
 
+/// derived/<s>/optimize/checkpoint.<alg>.json.
+pub fn checkpoint_path(ctx: &StageCtx, alg: Algorithm) -> PathBuf {
+    ctx.out_path(NAME, &format!("checkpoint.{}.json", alg.name()))
+}
+
 impl Stage for OptimizeStage {
+    fn resume_files(&self, ctx: &StageCtx) -> Vec<PathBuf> {
+        [Algorithm::Ga, Algorithm::Cmaes].into_iter().map(|a| checkpoint_path(ctx, a)).collect()
+    }
+
     fn name(&self) -> &'static str {
         NAME
     }
@@ -381,15 +391,13 @@ impl Stage for OptimizeStage {
         let seeds = vec![genome.encode(&setup.hand_tuned)];
         let start = start_points(cfg, &genome, &seeds, cfg.seed);
         let mut outcomes: Vec<Outcome> = Vec::new();
-        let mut checkpoints = Vec::new();
         for &alg in &cfg.algorithms {
             let search = Search::new(alg, cfg.seed, cfg.ga.clone(), cfg.cmaes.clone(), start.clone());
-            let cp = ctx.out_path(NAME, &format!("checkpoint.{}.json", alg.name()));
+            let cp = checkpoint_path(ctx, alg);
             if let Some(d) = cp.parent() {
                 std::fs::create_dir_all(d).map_err(|e| err(format!("{}: {e}", d.display())))?;
             }
             outcomes.push(run_search(&problem, search, Some((&cp, &key)))?);
-            checkpoints.push(cp);
         }
         // The best over all algorithms (ties: the first listed).
         let bi = (0..outcomes.len())
@@ -477,9 +485,6 @@ impl Stage for OptimizeStage {
             "paper": {"lever_range_deg": [-5.0, 55.0], "cycle_time_s": 0.6},
         });
         out.write_bytes(ctx.out_path(NAME, "summary.json"), &serde_json::to_vec_pretty(&summary).map_err(err)?)?;
-        for c in checkpoints {
-            std::fs::remove_file(c).ok();
-        }
         Ok(format!(
             "{}: I = {:.1} (initial {:.1}) after {} evaluations; replay {:.0}..{:.0} deg, cycle {:.2} s",
             best.search.algorithm.name(),
