@@ -5,6 +5,8 @@
 //!   simulated mean (the paper's Fig. 5), from derived/<s>/validate/curves.parquet (degrees);
 //! * `figures/convergence`: best-so-far criterion against objective evaluations for every
 //!   algorithm (GA vs CMA-ES), from derived/<s>/optimize/convergence.parquet;
+//! * `figures/joint_<joint>`: the measured joint angle over the normalised cycle, both arms as
+//!   mean ± SD (the paper's Fig. 3), from the ik and cycles outputs (degrees);
 //! * `figures/tuning`: the criterion per lever length of the tune sweep (each gear ratio / pivot
 //!   combination its own line), the recommended setting named, from derived/<s>/tune/settings.parquet.
 //!
@@ -23,7 +25,7 @@ use std::path::{Path, PathBuf};
 pub struct ReportStage;
 
 pub const NAME: &str = "report";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 fn err(e: impl std::fmt::Display) -> StageError {
     StageError::new(e.to_string())
@@ -78,6 +80,85 @@ fn figure(out: &mut Outputs, fig: &LineFigure, stem: &Path) -> Result<Vec<PathBu
     Ok(targets)
 }
 
+/// Propulsion trials with markers (they have joint angles and cycles).
+fn joint_trials<'a>(ctx: &StageCtx<'a>) -> Vec<&'a crate::config::Trial> {
+    super::cycles::propulsion_trials(ctx).filter(|t| t.markers.is_some()).collect()
+}
+
+/// The joints of one arm in model order, by base name (without `_r` / `_l`).
+const JOINTS: [&str; 7] =
+    ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
+
+/// Mean and SD (sample, NaN-skipping) per point over the rows of `curves`.
+fn mean_sd_curves(curves: &[Vec<f64>], n: usize) -> (Vec<f64>, Vec<f64>) {
+    (0..n)
+        .map(|k| {
+            let v: Vec<f64> = curves.iter().filter_map(|c| c.get(k).copied()).filter(|x| x.is_finite()).collect();
+            crate::tables::mean_sd(&v)
+        })
+        .unzip()
+}
+
+/// Joint-angle figures (the paper's Fig. 3): per joint, both arms as mean ± SD over the
+/// subject's cycles, time-normalised push onset to next push onset on 101 points, in degrees.
+fn joint_figures(ctx: &StageCtx, out: &mut Outputs, dir: &Path) -> Result<Vec<PathBuf>, StageError> {
+    const N: usize = 101;
+    let mut curves: Vec<[Vec<Vec<f64>>; 2]> = vec![[Vec::new(), Vec::new()]; JOINTS.len()];
+    for t in joint_trials(ctx) {
+        let ik_p = ctx.out_path("ik", &format!("{}.parquet", t.name));
+        let ts = crate::parquet_io::read_timeseries(&ik_p).map_err(|e| err(format!("{}: {e}", ik_p.display())))?;
+        let cyc_p = super::cycles::cycles_path(ctx, &t.name);
+        let cyc = read_table(&cyc_p)?;
+        let (t0, t1) = (column(&cyc, &cyc_p, "push_onset_s")?, column(&cyc, &cyc_p, "end_s")?);
+        for (j, base) in JOINTS.iter().enumerate() {
+            for (side, sfx) in ["_r", "_l"].iter().enumerate() {
+                let Some(ch) = ts.channel(&format!("q.{base}{sfx}")) else { continue };
+                let crate::series::Samples::Scalar(q) = &ch.samples else { continue };
+                for (a, b) in t0.iter().zip(&t1) {
+                    let c = crate::cycles::stats::normalise_inclusive(q, ts.rate_hz, ts.start_s, *a, *b, N);
+                    curves[j][side].push(c.into_iter().map(f64::to_degrees).collect());
+                }
+            }
+        }
+    }
+    let pct: Vec<f64> = (0..N).map(|k| 100.0 * k as f64 / (N - 1) as f64).collect();
+    let mut written = Vec::new();
+    for (j, base) in JOINTS.iter().enumerate() {
+        let mut series = Vec::new();
+        for (side, label) in ["right arm", "left arm"].iter().enumerate() {
+            if curves[j][side].is_empty() {
+                continue;
+            }
+            let (m, sd) = mean_sd_curves(&curves[j][side], N);
+            let mut s = Series::line(
+                format!("{label} (mean ± SD, {} cycles)", curves[j][side].len()),
+                pct.clone(),
+                m.clone(),
+                side + 1,
+            );
+            s.band = Some((
+                m.iter().zip(&sd).map(|(a, b)| a - b).collect(),
+                m.iter().zip(&sd).map(|(a, b)| a + b).collect(),
+            ));
+            s.dashed = side == 1;
+            series.push(s);
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let fig = LineFigure {
+            title: format!("{}: {}", ctx.subject.id, base.replace('_', " ")),
+            x_label: "cycle (%)".into(),
+            y_label: "joint angle (°)".into(),
+            series,
+            width: Width::Single,
+            log_y: false,
+        };
+        written.extend(figure(out, &fig, &dir.join("figures").join(format!("joint_{base}")))?);
+    }
+    Ok(written)
+}
+
 impl Stage for ReportStage {
     fn name(&self) -> &'static str {
         NAME
@@ -92,7 +173,12 @@ impl Stage for ReportStage {
     }
 
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
-        Ok(Plan { inputs: inputs(ctx).to_vec(), config: json!({"subject": ctx.subject.id}) })
+        let mut files = inputs(ctx).to_vec();
+        for t in joint_trials(ctx) {
+            files.push(ctx.out_path("ik", &format!("{}.parquet", t.name)));
+            files.push(super::cycles::cycles_path(ctx, &t.name));
+        }
+        Ok(Plan { inputs: files, config: json!({"subject": ctx.subject.id}) })
     }
 
     fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
@@ -211,6 +297,7 @@ impl Stage for ReportStage {
             log_y: false,
         };
         figs.extend(figure(out, &tune, &dir.join("figures").join("tuning"))?);
+        let joint_figs = joint_figures(ctx, out, &dir)?;
 
         // Tables.
         let mut tables = Vec::new();
@@ -246,18 +333,27 @@ impl Stage for ReportStage {
             format!("Tuning: {rec_text}"),
         ];
         let rel = |p: &Path| p.strip_prefix(&dir).unwrap_or(p).to_string_lossy().replace('\\', "/");
-        let svgs: Vec<&PathBuf> = figs.iter().filter(|p| p.extension().is_some_and(|e| e == "svg")).collect();
-        let captions = [
-            "Lever angle over the normalised cycle: measured mean ± SD (band) and the simulated motion (dashed).",
-            "Best criterion so far against objective evaluations, per algorithm.",
-            "Criterion per lever length of the tuning sweep.",
+        let mut captions: Vec<String> = vec![
+            "Lever angle over the normalised cycle: measured mean ± SD (band) and the simulated motion (dashed)."
+                .into(),
+            "Best criterion so far against objective evaluations, per algorithm.".into(),
+            "Criterion per lever length of the tuning sweep.".into(),
         ];
+        for p in joint_figs.iter().filter(|p| p.extension().is_some_and(|e| e == "svg")) {
+            let j = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().trim_start_matches("joint_").replace('_', " "))
+                .unwrap_or_default();
+            captions.push(format!("Measured {j} angle over the normalised cycle, both arms, mean ± SD (IK)."));
+        }
+        figs.extend(joint_figs);
+        let svgs: Vec<&PathBuf> = figs.iter().filter(|p| p.extension().is_some_and(|e| e == "svg")).collect();
         let mut md = format!("# {id}: lever propulsion report\n\n");
         for fact in &facts {
             let _ = writeln!(md, "- {fact}");
         }
         md.push('\n');
-        for (svg, cap) in svgs.iter().zip(captions) {
+        for (svg, cap) in svgs.iter().zip(&captions) {
             let _ = writeln!(md, "![{cap}]({})\n\n*{cap}*\n", rel(svg));
         }
         md.push_str("## Tables\n\n");
@@ -275,7 +371,7 @@ impl Stage for ReportStage {
             let _ = writeln!(html, "<li>{}</li>", esc(fact));
         }
         html.push_str("</ul>\n");
-        for (svg, cap) in svgs.iter().zip(captions) {
+        for (svg, cap) in svgs.iter().zip(&captions) {
             let _ = writeln!(
                 html,
                 "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",

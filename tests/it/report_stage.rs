@@ -22,7 +22,10 @@ fn report_figures_are_valid_and_the_html_references_existing_files() {
         assert!(dir.join(r).is_file(), "index.html references {r}, which does not exist");
     }
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    for f in ["lever_angle", "convergence", "tuning"] {
+    let joints =
+        ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
+    let joint_figs: Vec<String> = joints.iter().map(|j| format!("joint_{j}")).collect();
+    for f in ["lever_angle", "convergence", "tuning"].into_iter().chain(joint_figs.iter().map(String::as_str)) {
         assert!(md.contains(&format!("figures/{f}.svg")), "{md}");
         let svg = std::fs::read_to_string(dir.join(format!("figures/{f}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{f}.svg");
