@@ -138,6 +138,9 @@ pub fn best_path(ctx: &StageCtx) -> PathBuf {
     ctx.out_path(NAME, "best.json")
 }
 
+/// Metadata key of best_motion.parquet holding the simulated lever length (m).
+pub const LEVER_LENGTH_META: &str = "optimize.lever_length_m";
+
 /// derived/<s>/optimize/best_motion.parquet (read by the validate stage).
 pub fn best_motion_path(ctx: &StageCtx) -> PathBuf {
     ctx.out_path(NAME, "best_motion.parquet")
@@ -448,7 +451,7 @@ impl Stage for OptimizeStage {
         let mut ts = r.trajectory;
         ts.meta.insert("optimize.subject".into(), ctx.subject.id.clone());
         ts.meta.insert("optimize.seed".into(), cfg.seed.to_string());
-        ts.meta.insert("optimize.lever_length_m".into(), format!("{}", setup.plant.lever_length_m));
+        ts.meta.insert(LEVER_LENGTH_META.into(), format!("{}", setup.plant.lever_length_m));
         out.write_timeseries(best_motion_path(ctx), &ts)?;
 
         let per_alg: Vec<serde_json::Value> = outcomes

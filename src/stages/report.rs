@@ -80,6 +80,17 @@ fn figure(out: &mut Outputs, fig: &LineFigure, stem: &Path) -> Result<Vec<PathBu
     Ok(targets)
 }
 
+/// The distinct items in order of first appearance (the lines of a figure, in table order).
+fn unique_in_order<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
+    for x in items {
+        if !out.contains(&x) {
+            out.push(x);
+        }
+    }
+    out
+}
+
 /// Propulsion trials with markers (they have joint angles and cycles).
 fn joint_trials<'a>(ctx: &StageCtx<'a>) -> Vec<&'a crate::config::Trial> {
     super::cycles::propulsion_trials(ctx).filter(|t| t.markers.is_some()).collect()
@@ -218,12 +229,7 @@ impl Stage for ReportStage {
         let t = read_table(&conv_p)?;
         let algs = t.texts("algorithm").ok_or_else(|| err(format!("{}: no algorithm column", conv_p.display())))?;
         let (ev, best) = (column(&t, &conv_p, "evaluations")?, column(&t, &conv_p, "best_so_far")?);
-        let mut names: Vec<&String> = Vec::new();
-        for a in algs {
-            if !names.contains(&a) {
-                names.push(a);
-            }
-        }
+        let names = unique_in_order(algs.iter());
         let conv_series: Vec<Series> = names
             .iter()
             .enumerate()
@@ -255,13 +261,7 @@ impl Stage for ReportStage {
             column(&s, &settings_p, "pivot_dx_m")?,
             column(&s, &settings_p, "pivot_dy_m")?,
         );
-        let mut combos: Vec<(f64, f64, f64)> = Vec::new();
-        for i in 0..len.len() {
-            let k = (gear[i], dx[i], dy[i]);
-            if !combos.contains(&k) {
-                combos.push(k);
-            }
-        }
+        let combos = unique_in_order((0..len.len()).map(|i| (gear[i], dx[i], dy[i])));
         let tune_series: Vec<Series> = combos
             .iter()
             .enumerate()

@@ -66,12 +66,7 @@ use std::path::{Path, PathBuf};
 pub struct ValidateStage;
 
 pub const NAME: &str = "validate";
-/// The stage that writes the simulated motion.
-pub const OPTIMIZE_STAGE: &str = "optimize";
-/// File of the simulated motion in derived/<s>/optimize/.
-pub const BEST_MOTION_FILE: &str = "best_motion.parquet";
-/// Metadata key of best_motion.parquet holding the simulated lever length (m).
-pub const LEVER_LENGTH_META: &str = "optimize.lever_length_m";
+pub use super::optimize::{LEVER_LENGTH_META, best_motion_path};
 
 /// The `[validate]` section of pipeline.toml.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -120,11 +115,6 @@ impl ValidateConfig {
 
 fn err(e: impl std::fmt::Display) -> StageError {
     StageError::new(e.to_string())
-}
-
-/// derived/<s>/optimize/best_motion.parquet.
-pub fn best_motion_path(ctx: &StageCtx) -> PathBuf {
-    ctx.out_path(OPTIMIZE_STAGE, BEST_MOTION_FILE)
 }
 
 /// derived/<s>/validate/validation.parquet (`.csv` and `.md` beside it).
@@ -851,7 +841,7 @@ impl Stage for ValidateStage {
         1
     }
     fn upstream(&self) -> &'static [&'static str] {
-        &[OPTIMIZE_STAGE, cycles::NAME, envelopes::NAME, ik::NAME]
+        &[super::optimize::NAME, cycles::NAME, envelopes::NAME, ik::NAME]
     }
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
         let mut inputs = vec![best_motion_path(ctx), envelopes::summary_path(ctx)];
