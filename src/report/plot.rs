@@ -25,7 +25,8 @@ pub const PALETTE: [RGBColor; 8] = [
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
 
-fn register_font() -> Result<(), String> {
+/// Registers the shipped font as plotters' `sans-serif` (once per process).
+pub(crate) fn register_font() -> Result<(), String> {
     REGISTERED
         .get_or_init(|| {
             plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
@@ -108,9 +109,15 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
 }
 
 impl LineFigure {
-    /// Writes `<stem>.svg` and `<stem>.png`; returns both paths. Errors when no series has a finite
-    /// point (an empty figure is not written) or on I/O.
+    /// Writes `<stem>.svg` and `<stem>.png` (PNG at 3× the SVG size); returns both paths. Errors
+    /// when no series has a finite point (an empty figure is not written) or on I/O.
     pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, String> {
+        self.write_scaled(stem, 3)
+    }
+
+    /// [`LineFigure::write`] with the PNG at `png_scale` (≥ 1) times the SVG size.
+    pub fn write_scaled(&self, stem: &Path, png_scale: u32) -> Result<Vec<PathBuf>, String> {
+        let k = png_scale.max(1);
         register_font()?;
         let all_x = self.series.iter().flat_map(|s| s.x.iter().copied());
         let xr = range(all_x, false).ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
@@ -131,8 +138,8 @@ impl LineFigure {
             root.present().map_err(|e| format!("{}: {e}", svg.display()))?;
         }
         {
-            let root = BitMapBackend::new(&png, (3 * w, 3 * h)).into_drawing_area();
-            self.draw(&root, xr, yr, 3.0).map_err(|e| format!("{}: {e}", png.display()))?;
+            let root = BitMapBackend::new(&png, (k * w, k * h)).into_drawing_area();
+            self.draw(&root, xr, yr, f64::from(k)).map_err(|e| format!("{}: {e}", png.display()))?;
             root.present().map_err(|e| format!("{}: {e}", png.display()))?;
         }
         Ok(vec![svg, png])
