@@ -436,6 +436,8 @@ fn dispatch(cli: Cli) -> i32 {
             let from = known.iter().position(|s| *s == stages::envelopes::NAME).unwrap_or(0);
             let with_group = stages.is_empty()
                 || stages.iter().any(|s| known.iter().position(|k| k == s).is_some_and(|i| i >= from));
+            // The group report: when the run includes the report stage (after the group tables).
+            let with_report = stages.is_empty() || stages.iter().any(|s| s == stages::report::NAME);
             let opts = RunOptions { stages, force };
             let code = run_subjects(&cfg, &subs, &opts, quiet, &pool);
             if code != EXIT_OK || !with_group {
@@ -443,6 +445,21 @@ fn dispatch(cli: Cli) -> i32 {
             }
             // Group tables over all subjects of the config, once every subject's outputs exist.
             match stages::group::run_group(&cfg, force) {
+                Ok(Some(s)) => {
+                    if !quiet {
+                        println!("group    {s}");
+                    }
+                }
+                Ok(None) => return EXIT_OK,
+                Err(e) => {
+                    eprintln!("group    FAILED: {e}");
+                    return EXIT_FAILED;
+                }
+            }
+            if !with_report {
+                return EXIT_OK;
+            }
+            match stages::group_report::run_group_report(&cfg, force) {
                 Ok(Some(s)) => {
                     if !quiet {
                         println!("group    {s}");
@@ -502,15 +519,16 @@ fn dispatch(cli: Cli) -> i32 {
                     }
                 }
             }
-            // The group tables depend on every subject.
-            let g = stages::group::group_dir(&cfg);
-            if g.exists() {
-                if let Err(e) = std::fs::remove_dir_all(&g) {
-                    eprintln!("error: cannot remove {}: {e}", g.display());
-                    return EXIT_FAILED;
-                }
-                if !quiet {
-                    println!("removed {}", g.display());
+            // The group tables and the group report depend on every subject.
+            for g in [stages::group::group_dir(&cfg), stages::group_report::group_report_dir(&cfg)] {
+                if g.exists() {
+                    if let Err(e) = std::fs::remove_dir_all(&g) {
+                        eprintln!("error: cannot remove {}: {e}", g.display());
+                        return EXIT_FAILED;
+                    }
+                    if !quiet {
+                        println!("removed {}", g.display());
+                    }
                 }
             }
             EXIT_OK

@@ -80,6 +80,8 @@ pub struct Config {
     #[serde(default)]
     pub tune: crate::stages::tune::TuneConfig,
     #[serde(default)]
+    pub report: crate::stages::report::ReportConfig,
+    #[serde(default)]
     pub simulate: SimulateConfig,
     #[serde(default, rename = "subject")]
     pub subjects: Vec<Subject>,
@@ -384,6 +386,7 @@ impl Config {
             ("optimize", self.optimize.validate()),
             ("validate", self.validate.validate()),
             ("tune", self.tune.validate()),
+            ("report", self.report.validate()),
         ] {
             if let Err(m) = r {
                 return Err(err(section.into(), &format!("[{section}]"), m));

@@ -646,7 +646,15 @@ fn optimize_sections(paper: bool) -> String {
          [tune]\n\
          # Virtual wheelchair fitting (src/stages/tune.rs): re-optimise per lever length (m).\n\
          lever_length_m = {levers}\n\
-         generations = {tune_gens}\n"
+         generations = {tune_gens}\n\n\
+         [report]\n\
+         # Figures, pages, OpenSim exports and the playback file (src/stages/report/); changing these\n\
+         # reruns only the report.\n\
+         png_scale = 3                # PNG pixels per SVG pixel (SVG: 1 px = 0.25 mm); 3 = about 300 dpi\n\
+         curve_points = 101           # points of the time-normalised cycle curves (0-100 %)\n\
+         band_sd = 1.0                # bands and whiskers: mean +- band_sd x SD\n\
+         playback_hz = 25.0           # frames per second of derived/<subject>/playback.mcap; 0 = none\n\
+         opensim_exports = true       # reports/<subject>/exports/*.mot (angles, deg) and *.sto (torques)\n"
     )
 }
 

@@ -231,22 +231,73 @@ pub fn table1_markdown(t: &Table, n_subjects: usize) -> String {
     s
 }
 
-/// The group outputs' paths: (stem, with Markdown) for cycle_stats, table1 and validation.
-fn outputs_of(dir: &Path, with_table1: bool, with_validation: bool) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = ["parquet", "csv", "md"].iter().map(|e| dir.join(format!("cycle_stats.{e}"))).collect();
-    if with_table1 {
-        v.extend(["parquet", "csv", "md"].iter().map(|e| dir.join(format!("table1.{e}"))));
+/// A group-level step cached like a stage, in derived/group/manifest.json under `record`: the
+/// `sources`' hashes, `version` and `config` make its fingerprint; with the same fingerprint and
+/// every recorded output intact (and `force` false) nothing runs and "<record>: fresh" is
+/// returned. Otherwise `run` writes the outputs (each by temporary file + rename) and returns
+/// them with a summary; the record is saved last.
+pub(super) fn cached_step(
+    cfg: &Config,
+    record: &str,
+    version: u32,
+    config: serde_json::Value,
+    sources: &[PathBuf],
+    force: bool,
+    run: impl FnOnce() -> Result<(Vec<PathBuf>, String), StageError>,
+) -> Result<String, StageError> {
+    let dir = group_dir(cfg);
+    crate::atomic::sweep_temporaries(&dir);
+    let mut manifest = Manifest::load(&dir);
+    let mut hasher = Hasher::new(manifest.known_records());
+    let mut inputs = BTreeMap::new();
+    for p in sources {
+        let key = rel(cfg, p);
+        let r = hasher.record(&key, p).map_err(|e| err(format!("{key}: {e}")))?;
+        let r = r.ok_or_else(|| err(format!("{key} vanished")))?;
+        inputs.insert(key, r);
     }
-    if with_validation {
-        v.extend(["parquet", "csv", "md"].iter().map(|e| dir.join(format!("validation.{e}"))));
+    let fp = fingerprint(version, &config, &inputs);
+    if !force
+        && let Some(rec) = manifest.stages.get(record)
+        && rec.status == RunStatus::Ok
+        && rec.fingerprint == fp
+        && !rec.outputs.is_empty()
+        && rec
+            .outputs
+            .iter()
+            .all(|(k, old)| matches!(hasher.record(k, &cfg.root.join(k)), Ok(Some(r)) if r.hash == old.hash))
+    {
+        return Ok(format!("{record}: fresh"));
     }
-    v
+    let (written, summary) = run()?;
+    let mut outs = BTreeMap::new();
+    for p in &written {
+        let key = rel(cfg, p);
+        if let Some(r) = hasher.record(&key, p).map_err(|e| err(format!("{key}: {e}")))? {
+            outs.insert(key, r);
+        }
+    }
+    manifest.stages.insert(
+        record.into(),
+        StageRecord {
+            status: RunStatus::Ok,
+            version,
+            fingerprint: fp,
+            config,
+            inputs,
+            outputs: outs,
+            error: None,
+            summary: Some(summary.clone()),
+        },
+    );
+    manifest.save(&dir).map_err(|e| err(format!("{}: cannot save manifest: {e}", dir.display())))?;
+    Ok(summary)
 }
 
 /// Builds derived/group/ once every subject has cycle statistics (and, for table1, envelopes).
 /// Returns None (nothing written) while some subject lacks derived/<s>/cycles/stats.parquet,
-/// else a one-line summary ("fresh" when nothing changed and `force` is false). Units: see the
-/// module docs (s, %, N, N·m, in the metric/column names).
+/// else a one-line summary ("group: fresh" when nothing changed and `force` is false). Units: see
+/// the module docs (s, %, N, N·m, in the metric/column names).
 pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError> {
     if cfg.subjects.is_empty() {
         return Ok(None);
@@ -270,22 +321,12 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
         .collect();
     let with_validation = val.iter().all(|(_, p)| p.exists());
     let dir = group_dir(cfg);
-    crate::atomic::sweep_temporaries(&dir);
-    let mut manifest = Manifest::load(&dir);
-    let mut hasher = Hasher::new(manifest.known_records());
-    let mut inputs = BTreeMap::new();
-    let mut sources: Vec<&(String, PathBuf)> = stats.iter().collect();
+    let mut sources: Vec<PathBuf> = stats.iter().map(|(_, p)| p.clone()).collect();
     if with_table1 {
-        sources.extend(env.iter());
+        sources.extend(env.iter().map(|(_, p)| p.clone()));
     }
     if with_validation {
-        sources.extend(val.iter());
-    }
-    for (_, p) in sources {
-        let key = rel(cfg, p);
-        let r = hasher.record(&key, p).map_err(|e| err(format!("{key}: {e}")))?;
-        let r = r.ok_or_else(|| err(format!("{key} vanished")))?;
-        inputs.insert(key, r);
+        sources.extend(val.iter().map(|(_, p)| p.clone()));
     }
     let ids: Vec<&str> = cfg.subjects.iter().map(|s| s.id.as_str()).collect();
     let mut config = json!({"subjects": ids, "table1": with_table1});
@@ -293,24 +334,24 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
     if with_validation {
         config["validation"] = json!(true);
     }
-    let fp = fingerprint(GROUP_VERSION, &config, &inputs);
-    let outputs = outputs_of(&dir, with_table1, with_validation);
-    if !force
-        && let Some(rec) = manifest.stages.get(GROUP_RECORD)
-        && rec.status == RunStatus::Ok
-        && rec.fingerprint == fp
-        && rec.outputs.len() == outputs.len()
-        && rec
-            .outputs
-            .iter()
-            .all(|(k, old)| matches!(hasher.record(k, &cfg.root.join(k)), Ok(Some(r)) if r.hash == old.hash))
-    {
-        return Ok(Some("group: fresh".into()));
-    }
+    cached_step(cfg, GROUP_RECORD, GROUP_VERSION, config, &sources, force, || {
+        build_group(&dir, &ids, &stats, with_table1.then_some(&env[..]), with_validation.then_some(&val[..]))
+    })
+    .map(Some)
+}
+
+/// Writes the group tables (see the module docs); returns the files written and a summary.
+fn build_group(
+    dir: &Path,
+    ids: &[&str],
+    stats: &[(String, PathBuf)],
+    env: Option<&[(String, PathBuf)]>,
+    val: Option<&[(String, PathBuf)]>,
+) -> Result<(Vec<PathBuf>, String), StageError> {
     let read = |list: &[(String, PathBuf)]| -> Result<Vec<(String, Table)>, StageError> {
         list.iter().map(|(s, p)| Table::read_parquet(p).map(|t| (s.clone(), t)).map_err(err)).collect()
     };
-    let cs = cycle_stats_table(&read(&stats)?)?;
+    let cs = cycle_stats_table(&read(stats)?)?;
     let mut written = cs.write_all(&dir.join("cycle_stats"), Some(3)).map_err(err)?;
     let mut summary = String::new();
     let mean_of = |m: &str| {
@@ -328,8 +369,8 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
         pp.0,
         pp.1
     ));
-    if with_table1 {
-        let t1 = table1(&read(&env)?)?;
+    if let Some(env) = env {
+        let t1 = table1(&read(env)?)?;
         written.extend(t1.write_all(&dir.join("table1"), None).map_err(err)?);
         let md = dir.join("table1.md");
         crate::atomic::write_bytes(&md, table1_markdown(&t1, ids.len()).as_bytes())
@@ -342,8 +383,8 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
             std::fs::remove_file(dir.join(format!("table1.{e}"))).ok();
         }
     }
-    if with_validation {
-        let vt = super::validate::group_validation_table(&read(&val)?)?;
+    if let Some(val) = val {
+        let vt = super::validate::group_validation_table(&read(val)?)?;
         written.extend(vt.write_all(&dir.join("validation"), None).map_err(err)?);
         let md = dir.join("validation.md");
         crate::atomic::write_bytes(&md, super::validate::group_validation_markdown(&vt, ids.len()).as_bytes())
@@ -356,28 +397,7 @@ pub fn run_group(cfg: &Config, force: bool) -> Result<Option<String>, StageError
             std::fs::remove_file(dir.join(format!("validation.{e}"))).ok();
         }
     }
-    let mut outs = BTreeMap::new();
-    for p in &written {
-        let key = rel(cfg, p);
-        if let Some(r) = hasher.record(&key, p).map_err(|e| err(format!("{key}: {e}")))? {
-            outs.insert(key, r);
-        }
-    }
-    manifest.stages.insert(
-        GROUP_RECORD.into(),
-        StageRecord {
-            status: RunStatus::Ok,
-            version: GROUP_VERSION,
-            fingerprint: fp,
-            config,
-            inputs,
-            outputs: outs,
-            error: None,
-            summary: Some(summary.clone()),
-        },
-    );
-    manifest.save(&dir).map_err(|e| err(format!("{}: cannot save manifest: {e}", dir.display())))?;
-    Ok(Some(summary))
+    Ok((written, summary))
 }
 
 #[cfg(test)]

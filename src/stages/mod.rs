@@ -11,6 +11,7 @@
 pub mod cycles;
 pub mod envelopes;
 pub mod group;
+pub mod group_report;
 pub mod id;
 pub mod ik;
 pub mod ingest;

@@ -1,34 +1,81 @@
-//! `report`: the subject's figures and tables in reports/<subject>/ (first part of issue 7).
+//! `report`: the subject's figures, tables, pages, OpenSim exports and playback file.
 //!
-//! Figures (SVG + PNG, [`crate::report::plot`] style), from the stage outputs:
-//! * `figures/lever_angle`: lever angle over the normalised cycle, measured mean ± SD against the
-//!   simulated mean (the paper's Fig. 5), from derived/<s>/validate/curves.parquet (degrees);
-//! * `figures/convergence`: best-so-far criterion against objective evaluations for every
-//!   algorithm (GA vs CMA-ES), from derived/<s>/optimize/convergence.parquet;
-//! * `figures/joint_<joint>`: the measured joint angle over the normalised cycle, both arms as
-//!   mean ± SD (the paper's Fig. 3), from the ik and cycles outputs (degrees);
-//! * `figures/tuning`: the criterion per lever length of the tune sweep (each gear ratio / pivot
-//!   combination its own line), the recommended setting named, from derived/<s>/tune/settings.parquet.
+//! In reports/<subject>/:
+//! * `figures/*.svg` + `.png` ([`figures`]): `lever_angle` (measured mean ± SD vs simulated, the
+//!   paper's Fig. 5), `joint_<joint>` (both arms, mean ± SD over the normalised cycle, Fig. 3),
+//!   `torque_ranges_shoulder` / `torque_ranges_distal` (per-cycle torque ranges against the paper's
+//!   Table 1), `cycle_time` and `push_share` (per cycle against 0.9 s / 47.4 %), `convergence`
+//!   (GA vs CMA-ES), `tuning` (criterion per lever length, recommendation named) and
+//!   `marker_residuals` (IK RMS residual per marker);
+//! * `tables/*.csv`: validation, tune settings, torque envelopes, cycle statistics, per-marker
+//!   residuals;
+//! * `exports/<trial>_ik.mot` (joint angles, degrees) and `<trial>_id.sto` (joint torques, N·m),
+//!   and `simulated_ik.mot` / `simulated_id.sto` of the optimizer's best motion, for OpenSim
+//!   ([`crate::report::export`]);
+//! * `report.md` and a self-contained `index.html` ([`crate::report::page`]).
 //!
-//! Tables (CSV copies): `tables/validation.csv`, `tables/tune_settings.csv`,
-//! `tables/torque_envelopes.csv`. Pages: `report.md` and a self-contained `index.html` (no
-//! scripts, no network; figures by relative path) with the key numbers of the optimisation, the
-//! validation and the recommendation.
+//! And derived/<subject>/playback.mcap ([`playback`]): the measured markers, the model posed by
+//! IK, the levers and the simulated motion as Foxglove SceneUpdate messages, with joint-angle
+//! channels.
+//!
+//! `[report]` ([`ReportConfig`]) is this stage's config alone, so changing it reruns only this
+//! stage (and the group report).
+
+mod figures;
+mod playback;
 
 use super::{Outputs, Plan, Stage, StageCtx, StageError};
-use crate::report::plot::{LineFigure, Series, Width};
-use crate::tables::Table;
+use crate::report::page::{Page, TextTable};
+use figures::{err, read_json, read_table};
+use serde::{Deserialize, Serialize};
 use serde_json::json;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+pub use figures::JOINTS;
 
 pub struct ReportStage;
 
 pub const NAME: &str = "report";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
-fn err(e: impl std::fmt::Display) -> StageError {
-    StageError::new(e.to_string())
+/// `[report]`: how the reports are drawn and what they include.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReportConfig {
+    /// PNG pixels per SVG pixel (1 SVG px = 0.25 mm at print size): 3 ≈ 300 dpi. 1..=8.
+    pub png_scale: u32,
+    /// Points of the time-normalised cycle curves over 0–100 %. 11..=1001.
+    pub curve_points: usize,
+    /// Half-width of the bands and whiskers, in standard deviations (> 0).
+    pub band_sd: f64,
+    /// Frames per second of derived/<s>/playback.mcap (0 = no playback file). 0..=240.
+    pub playback_hz: f64,
+    /// Write the OpenSim .mot/.sto exports.
+    pub opensim_exports: bool,
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        ReportConfig { png_scale: 3, curve_points: 101, band_sd: 1.0, playback_hz: 25.0, opensim_exports: true }
+    }
+}
+
+impl ReportConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=8).contains(&self.png_scale) {
+            return Err(format!("png_scale = {} must be 1..=8", self.png_scale));
+        }
+        if !(11..=1001).contains(&self.curve_points) {
+            return Err(format!("curve_points = {} must be 11..=1001", self.curve_points));
+        }
+        if !(self.band_sd.is_finite() && self.band_sd > 0.0) {
+            return Err(format!("band_sd = {} must be > 0", self.band_sd));
+        }
+        if !(0.0..=240.0).contains(&self.playback_hz) {
+            return Err(format!("playback_hz = {} must be 0..=240 (0 = no playback file)", self.playback_hz));
+        }
+        Ok(())
+    }
 }
 
 /// reports/<subject>/.
@@ -36,138 +83,128 @@ pub fn report_dir(ctx: &StageCtx) -> PathBuf {
     ctx.cfg.reports_dir().join(&ctx.subject.id)
 }
 
-fn inputs(ctx: &StageCtx) -> [PathBuf; 7] {
-    [
-        ctx.out_path("validate", "curves.parquet"),
-        ctx.out_path("validate", "validation.csv"),
-        ctx.out_path("optimize", "convergence.parquet"),
-        ctx.out_path("optimize", "summary.json"),
-        ctx.out_path("tune", "settings.parquet"),
-        ctx.out_path("tune", "recommendation.json"),
-        ctx.out_path("envelopes", "summary.csv"),
-    ]
+/// derived/<subject>/playback.mcap.
+pub fn playback_path(ctx: &StageCtx) -> PathBuf {
+    ctx.dir.join("playback.mcap")
 }
 
-fn read_table(p: &Path) -> Result<Table, StageError> {
-    Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
-}
-
-fn column(t: &Table, p: &Path, name: &str) -> Result<Vec<f64>, StageError> {
-    t.floats(name).ok_or_else(|| err(format!("{}: no numeric column {name}", p.display())))
-}
-
-fn read_json(p: &Path) -> Result<serde_json::Value, StageError> {
-    let b = std::fs::read(p).map_err(|e| err(format!("{}: {e}", p.display())))?;
-    serde_json::from_slice(&b).map_err(|e| err(format!("{}: {e}", p.display())))
-}
-
-/// Writes a figure through `out` (both files committed with the stage).
-fn figure(out: &mut Outputs, fig: &LineFigure, stem: &Path) -> Result<Vec<PathBuf>, StageError> {
-    // Drafts in a scratch folder whose name carries the temporary tag, so a killed run's
-    // leftovers are swept ([`crate::atomic::sweep_temporaries`]).
-    let tmp_dir = crate::atomic::temp_path(&stem.with_extension("figdraft"));
-    let name = stem.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    let written = fig.write(&tmp_dir.join(&name)).map_err(err)?;
-    let mut targets = Vec::new();
-    for w in written {
-        let ext = w.extension().map(|e| e.to_os_string()).unwrap_or_default();
-        let target = stem.with_extension(ext);
-        let bytes = std::fs::read(&w).map_err(|e| err(format!("{}: {e}", w.display())))?;
-        out.write_bytes(target.clone(), &bytes)?;
-        targets.push(target);
-    }
-    std::fs::remove_dir_all(&tmp_dir).ok();
-    Ok(targets)
-}
-
-/// The distinct items in order of first appearance (the lines of a figure, in table order).
-fn unique_in_order<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
-    let mut out: Vec<T> = Vec::new();
-    for x in items {
-        if !out.contains(&x) {
-            out.push(x);
-        }
-    }
-    out
-}
-
-/// Propulsion trials with markers (they have joint angles and cycles).
+/// Propulsion trials with markers (they have joint angles, torques and cycles).
 fn joint_trials<'a>(ctx: &StageCtx<'a>) -> Vec<&'a crate::config::Trial> {
     super::cycles::propulsion_trials(ctx).filter(|t| t.markers.is_some()).collect()
 }
 
-/// The joints of one arm in model order, by base name (without `_r` / `_l`).
-const JOINTS: [&str; 7] =
-    ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
-
-/// Mean and SD (sample, NaN-skipping) per point over the rows of `curves`.
-fn mean_sd_curves(curves: &[Vec<f64>], n: usize) -> (Vec<f64>, Vec<f64>) {
-    (0..n)
-        .map(|k| {
-            let v: Vec<f64> = curves.iter().filter_map(|c| c.get(k).copied()).filter(|x| x.is_finite()).collect();
-            crate::tables::mean_sd(&v)
-        })
-        .unzip()
+/// Every file the stage reads.
+fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
+    let mut v = vec![
+        ctx.out_path("validate", "curves.parquet"),
+        ctx.out_path("validate", "validation.csv"),
+        ctx.out_path("optimize", "convergence.parquet"),
+        ctx.out_path("optimize", "summary.json"),
+        super::optimize::best_motion_path(ctx),
+        ctx.out_path("tune", "settings.parquet"),
+        ctx.out_path("tune", "settings.csv"),
+        ctx.out_path("tune", "recommendation.json"),
+        super::envelopes::summary_path(ctx),
+        ctx.out_path("envelopes", "summary.csv"),
+        super::cycles::stats_path(ctx),
+        super::model::urdf_path(ctx),
+    ];
+    for t in super::cycles::propulsion_trials(ctx) {
+        v.push(super::cycles::cycles_path(ctx, &t.name));
+    }
+    for t in joint_trials(ctx) {
+        v.push(super::ik::output_path(ctx, &t.name));
+        v.push(ctx.out_path("ik", &format!("{}.report.json", t.name)));
+        v.push(super::id::output_path(ctx, &t.name));
+        v.push(super::preprocess::output_path(ctx, &t.name));
+    }
+    v
 }
 
-/// Joint-angle figures (the paper's Fig. 3): per joint, both arms as mean ± SD over the
-/// subject's cycles, time-normalised push onset to next push onset on 101 points, in degrees.
-fn joint_figures(ctx: &StageCtx, out: &mut Outputs, dir: &Path) -> Result<Vec<PathBuf>, StageError> {
-    const N: usize = 101;
-    let mut curves: Vec<[Vec<Vec<f64>>; 2]> = vec![[Vec::new(), Vec::new()]; JOINTS.len()];
+fn copy(out: &mut Outputs, src: &Path, target: PathBuf) -> Result<PathBuf, StageError> {
+    let b = std::fs::read(src).map_err(|e| err(format!("{}: {e}", src.display())))?;
+    out.write_bytes(target.clone(), &b)?;
+    Ok(target)
+}
+
+/// The OpenSim exports of every joint trial and of the simulated best motion.
+fn exports(ctx: &StageCtx, out: &mut Outputs, dir: &Path) -> Result<Vec<PathBuf>, StageError> {
+    use crate::report::export::{angles_mot, torques_sto};
+    let read = |p: &Path| crate::parquet_io::read_timeseries(p).map_err(|e| err(format!("{}: {e}", p.display())));
+    let mut files = Vec::new();
+    let mut put = |out: &mut Outputs, name: String, text: Option<String>| -> Result<(), StageError> {
+        if let Some(t) = text {
+            let target = dir.join("exports").join(name);
+            out.write_bytes(target.clone(), t.as_bytes())?;
+            files.push(target);
+        }
+        Ok(())
+    };
     for t in joint_trials(ctx) {
-        let ik_p = ctx.out_path("ik", &format!("{}.parquet", t.name));
-        let ts = crate::parquet_io::read_timeseries(&ik_p).map_err(|e| err(format!("{}: {e}", ik_p.display())))?;
-        let cyc_p = super::cycles::cycles_path(ctx, &t.name);
-        let cyc = read_table(&cyc_p)?;
-        let (t0, t1) = (column(&cyc, &cyc_p, "push_onset_s")?, column(&cyc, &cyc_p, "end_s")?);
-        for (j, base) in JOINTS.iter().enumerate() {
-            for (side, sfx) in ["_r", "_l"].iter().enumerate() {
-                let Some(ch) = ts.channel(&format!("q.{base}{sfx}")) else { continue };
-                let crate::series::Samples::Scalar(q) = &ch.samples else { continue };
-                for (a, b) in t0.iter().zip(&t1) {
-                    let c = crate::cycles::stats::normalise_inclusive(q, ts.rate_hz, ts.start_s, *a, *b, N);
-                    curves[j][side].push(c.into_iter().map(f64::to_degrees).collect());
-                }
-            }
+        let ik = read(&super::ik::output_path(ctx, &t.name))?;
+        put(
+            out,
+            format!("{}_ik.mot", t.name),
+            angles_mot(&format!("{} {} joint angles", ctx.subject.id, t.name), &ik),
+        )?;
+        let id = read(&super::id::output_path(ctx, &t.name))?;
+        put(
+            out,
+            format!("{}_id.sto", t.name),
+            torques_sto(&format!("{} {} joint torques", ctx.subject.id, t.name), &id),
+        )?;
+    }
+    let sim = read(&super::optimize::best_motion_path(ctx))?;
+    put(out, "simulated_ik.mot".into(), angles_mot(&format!("{} simulated joint angles", ctx.subject.id), &sim))?;
+    put(out, "simulated_id.sto".into(), torques_sto(&format!("{} simulated joint torques", ctx.subject.id), &sim))?;
+    Ok(files)
+}
+
+/// Per-marker RMS residuals of every joint trial, from the IK reports (mm).
+fn residual_table(ctx: &StageCtx) -> Result<crate::tables::Table, StageError> {
+    let (mut trial, mut marker, mut frames, mut rms, mut weight) = (vec![], vec![], vec![], vec![], vec![]);
+    for t in joint_trials(ctx) {
+        let r = read_json(&ctx.out_path("ik", &format!("{}.report.json", t.name)))?;
+        for (name, x) in r["markers"].as_object().into_iter().flatten() {
+            trial.push(t.name.clone());
+            marker.push(name.clone());
+            frames.push(x["frames"].as_i64().unwrap_or(0));
+            rms.push(1e3 * x["rms_residual_m"].as_f64().unwrap_or(f64::NAN));
+            weight.push(x["weight"].as_f64().unwrap_or(f64::NAN));
         }
     }
-    let pct: Vec<f64> = (0..N).map(|k| 100.0 * k as f64 / (N - 1) as f64).collect();
-    let mut written = Vec::new();
-    for (j, base) in JOINTS.iter().enumerate() {
-        let mut series = Vec::new();
-        for (side, label) in ["right arm", "left arm"].iter().enumerate() {
-            if curves[j][side].is_empty() {
-                continue;
-            }
-            let (m, sd) = mean_sd_curves(&curves[j][side], N);
-            let mut s = Series::line(
-                format!("{label} (mean ± SD, {} cycles)", curves[j][side].len()),
-                pct.clone(),
-                m.clone(),
-                side + 1,
-            );
-            s.band = Some((
-                m.iter().zip(&sd).map(|(a, b)| a - b).collect(),
-                m.iter().zip(&sd).map(|(a, b)| a + b).collect(),
-            ));
-            s.dashed = side == 1;
-            series.push(s);
-        }
-        if series.is_empty() {
-            continue;
-        }
-        let fig = LineFigure {
-            title: format!("{}: {}", ctx.subject.id, base.replace('_', " ")),
-            x_label: "cycle (%)".into(),
-            y_label: "joint angle (°)".into(),
-            series,
-            width: Width::Single,
-            log_y: false,
-        };
-        written.extend(figure(out, &fig, &dir.join("figures").join(format!("joint_{base}")))?);
+    let mut tb = crate::tables::Table::new(format!("{}: IK residual per marker (mm)", ctx.subject.id));
+    tb.add_text("trial", trial).map_err(err)?;
+    tb.add_text("marker", marker).map_err(err)?;
+    tb.add_int("frames", frames).map_err(err)?;
+    tb.add_float("rms_residual_mm", rms).map_err(err)?;
+    tb.add_float("weight", weight).map_err(err)?;
+    Ok(tb)
+}
+
+/// The validation rows worth a line on the page: (metric, measured, simulated), display units.
+fn validation_rows(ctx: &StageCtx) -> Result<Vec<Vec<String>>, StageError> {
+    let p = ctx.out_path("validate", "validation.parquet");
+    if !p.exists() {
+        return Ok(Vec::new());
     }
-    Ok(written)
+    let t = read_table(&p)?;
+    let (Some(m), Some(a), Some(b)) = (t.texts("metric"), t.floats("measured"), t.floats("simulated")) else {
+        return Ok(Vec::new());
+    };
+    let mut rows = Vec::new();
+    for (label, key, scale, unit) in [
+        ("cycle time", "cycle_time_s", 1.0, "s"),
+        ("push share", "push_percent", 1.0, "%"),
+        ("lever angle min", "lever_angle_min", 180.0 / std::f64::consts::PI, "°"),
+        ("lever angle max", "lever_angle_max", 180.0 / std::f64::consts::PI, "°"),
+    ] {
+        if let Some(i) = m.iter().position(|x| x == key) {
+            let f = |v: f64| if v.is_finite() { format!("{:.2}", v * scale) } else { "–".into() };
+            rows.push(vec![format!("{label} ({unit})"), f(a[i]), f(b[i])]);
+        }
+    }
+    Ok(rows)
 }
 
 impl Stage for ReportStage {
@@ -184,209 +221,85 @@ impl Stage for ReportStage {
     }
 
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
-        let mut files = inputs(ctx).to_vec();
-        for t in joint_trials(ctx) {
-            files.push(ctx.out_path("ik", &format!("{}.parquet", t.name)));
-            files.push(super::cycles::cycles_path(ctx, &t.name));
-        }
-        Ok(Plan { inputs: files, config: json!({"subject": ctx.subject.id}) })
+        Ok(Plan { inputs: input_files(ctx), config: json!({"subject": ctx.subject.id, "report": ctx.cfg.report}) })
     }
 
     fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
-        let [curves_p, validation_p, conv_p, opt_summary_p, settings_p, rec_p, env_p] = inputs(ctx);
+        let cfg = &ctx.cfg.report;
+        cfg.validate().map_err(|e| err(format!("[report] {e}")))?;
         let dir = report_dir(ctx);
         let id = &ctx.subject.id;
 
-        // Fig. 5: lever angle, measured mean ± SD vs simulated.
-        let c = read_table(&curves_p)?;
-        let pct = column(&c, &curves_p, "percent")?;
-        let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect::<Vec<f64>>();
-        let (mm, ms, sm) = (
-            deg(column(&c, &curves_p, "measured_mean_rad")?),
-            deg(column(&c, &curves_p, "measured_sd_rad")?),
-            deg(column(&c, &curves_p, "simulated_mean_rad")?),
-        );
-        let mut measured = Series::line("measured (mean ± SD)", pct.clone(), mm.clone(), 0);
-        measured.band =
-            Some((mm.iter().zip(&ms).map(|(m, s)| m - s).collect(), mm.iter().zip(&ms).map(|(m, s)| m + s).collect()));
-        let mut simulated = Series::line("simulated", pct, sm, 2);
-        simulated.dashed = true;
-        let mut series = vec![measured];
-        if simulated.y.iter().any(|v| v.is_finite()) {
-            series.push(simulated);
+        let mut figs = vec![figures::lever_angle(ctx, cfg, out, &dir)?];
+        figs.extend(figures::joint_angles(ctx, cfg, out, &dir)?);
+        figs.extend(figures::torque_ranges(ctx, cfg, out, &dir)?);
+        figs.extend(figures::cycle_stats(ctx, cfg, out, &dir)?);
+        figs.push(figures::convergence(ctx, cfg, out, &dir)?);
+        let (tune_fig, rec_text) = figures::tuning(ctx, cfg, out, &dir)?;
+        figs.push(tune_fig);
+        figs.extend(figures::marker_residuals(ctx, cfg, out, &dir)?);
+
+        let t = dir.join("tables");
+        let mut files = vec![
+            copy(out, &ctx.out_path("validate", "validation.csv"), t.join("validation.csv"))?,
+            copy(out, &ctx.out_path("tune", "settings.csv"), t.join("tune_settings.csv"))?,
+            copy(out, &ctx.out_path("envelopes", "summary.csv"), t.join("torque_envelopes.csv"))?,
+            copy(out, &super::cycles::stats_path(ctx).with_extension("csv"), t.join("cycle_stats.csv"))?,
+        ];
+        let res = residual_table(ctx)?;
+        out.write_bytes(t.join("marker_residuals.csv"), res.to_csv().as_bytes())?;
+        files.push(t.join("marker_residuals.csv"));
+        if cfg.opensim_exports {
+            files.extend(exports(ctx, out, &dir)?);
         }
-        let lever = LineFigure {
-            title: format!("{id}: lever angle over the cycle"),
-            x_label: "cycle (%)".into(),
-            y_label: "lever angle (°)".into(),
-            series,
-            width: Width::Single,
-            log_y: false,
-        };
-        let mut figs = figure(out, &lever, &dir.join("figures").join("lever_angle"))?;
-
-        // Optimizer convergence, GA vs CMA-ES.
-        let t = read_table(&conv_p)?;
-        let algs = t.texts("algorithm").ok_or_else(|| err(format!("{}: no algorithm column", conv_p.display())))?;
-        let (ev, best) = (column(&t, &conv_p, "evaluations")?, column(&t, &conv_p, "best_so_far")?);
-        let names = unique_in_order(algs.iter());
-        let conv_series: Vec<Series> = names
-            .iter()
-            .enumerate()
-            .map(|(k, a)| {
-                let idx: Vec<usize> = (0..algs.len()).filter(|&i| algs[i] == **a).collect();
-                Series::line(
-                    a.to_uppercase().replace("CMAES", "CMA-ES"),
-                    idx.iter().map(|&i| ev[i]).collect(),
-                    idx.iter().map(|&i| best[i]).collect(),
-                    k + 1,
-                )
-            })
-            .collect();
-        let conv = LineFigure {
-            title: format!("{id}: optimizer convergence"),
-            x_label: "objective evaluations".into(),
-            y_label: "best I (J/m)".into(),
-            series: conv_series,
-            width: Width::Single,
-            log_y: false,
-        };
-        figs.extend(figure(out, &conv, &dir.join("figures").join("convergence"))?);
-
-        // Tuning curve.
-        let s = read_table(&settings_p)?;
-        let (len, crit) = (column(&s, &settings_p, "lever_length_m")?, column(&s, &settings_p, "criterion")?);
-        let (gear, dx, dy) = (
-            column(&s, &settings_p, "gear_ratio")?,
-            column(&s, &settings_p, "pivot_dx_m")?,
-            column(&s, &settings_p, "pivot_dy_m")?,
-        );
-        let combos = unique_in_order((0..len.len()).map(|i| (gear[i], dx[i], dy[i])));
-        let tune_series: Vec<Series> = combos
-            .iter()
-            .enumerate()
-            .map(|(k, c)| {
-                let mut idx: Vec<usize> = (0..len.len()).filter(|&i| (gear[i], dx[i], dy[i]) == *c).collect();
-                idx.sort_by(|&a, &b| len[a].total_cmp(&len[b]));
-                let mut ser = Series::line(
-                    format!("G {:.2}, pivot {:+.0}/{:+.0} mm", c.0, 1e3 * c.1, 1e3 * c.2),
-                    idx.iter().map(|&i| len[i]).collect(),
-                    idx.iter().map(|&i| crit[i]).collect(),
-                    k + 1,
-                );
-                ser.points = true;
-                ser
-            })
-            .collect();
-        let rec = read_json(&rec_p)?;
-        let rec_text = match rec["setting"]["lever_length_m"].as_f64() {
-            Some(l) => format!(
-                "recommended: lever {:.3} m, G {:.2} (I = {:.1} J/m)",
-                l,
-                rec["setting"]["gear_ratio"].as_f64().unwrap_or(f64::NAN),
-                rec["criterion"].as_f64().unwrap_or(f64::NAN)
-            ),
-            None => "no setting propelled the chair".to_string(),
-        };
-        let tune = LineFigure {
-            title: format!("{id}: {rec_text}"),
-            x_label: "lever length (m)".into(),
-            y_label: "I (J/m)".into(),
-            series: tune_series,
-            width: Width::Single,
-            log_y: false,
-        };
-        figs.extend(figure(out, &tune, &dir.join("figures").join("tuning"))?);
-        let joint_figs = joint_figures(ctx, out, &dir)?;
-
-        // Tables.
-        let mut tables = Vec::new();
-        for (src, name) in [
-            (&validation_p, "validation.csv"),
-            (&settings_p.with_extension("csv"), "tune_settings.csv"),
-            (&env_p, "torque_envelopes.csv"),
-        ] {
-            let b = std::fs::read(src).map_err(|e| err(format!("{}: {e}", src.display())))?;
-            let target = dir.join("tables").join(name);
-            out.write_bytes(target.clone(), &b)?;
-            tables.push(target);
+        let mut playback_note = String::from("no playback file ([report] playback_hz = 0)");
+        if cfg.playback_hz > 0.0 {
+            let (bytes, counts) = playback::build(ctx, cfg.playback_hz)?;
+            out.write_bytes(playback_path(ctx), &bytes)?;
+            playback_note = format!(
+                "Playback for Foxglove: derived/{id}/playback.mcap ({} topics, {} messages, {:.1} MB)",
+                counts.len(),
+                counts.values().sum::<u64>(),
+                bytes.len() as f64 / 1e6
+            );
         }
 
-        // Pages.
-        let opt = read_json(&opt_summary_p)?;
+        let opt = read_json(&ctx.out_path("optimize", "summary.json"))?;
         let f = |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.1}"));
         let best_alg = opt["best_algorithm"].as_str().unwrap_or("?");
         let best_i = opt["algorithms"]
             .as_array()
             .and_then(|a| a.iter().find(|x| x["algorithm"] == best_alg))
             .map_or(serde_json::Value::Null, |x| x["best_fitness"].clone());
-        let facts = [
-            format!("Best criterion I = {} J/m ({best_alg}, seed {})", f(&best_i), opt["seed"]),
-            format!(
-                "Best motion replayed for {} s: lever {}° to {}°, cycle {} s, {} cycles",
-                opt["replay"]["seconds"],
-                f(&opt["replay"]["lever_min_deg"]),
-                f(&opt["replay"]["lever_max_deg"]),
-                opt["replay"]["cycle_time_s"].as_f64().map_or("–".to_string(), |x| format!("{x:.2}")),
-                opt["replay"]["cycles"]
-            ),
-            format!("Tuning: {rec_text}"),
-        ];
-        let rel = |p: &Path| p.strip_prefix(&dir).unwrap_or(p).to_string_lossy().replace('\\', "/");
-        let mut captions: Vec<String> = vec![
-            "Lever angle over the normalised cycle: measured mean ± SD (band) and the simulated motion (dashed)."
-                .into(),
-            "Best criterion so far against objective evaluations, per algorithm.".into(),
-            "Criterion per lever length of the tuning sweep.".into(),
-        ];
-        for p in joint_figs.iter().filter(|p| p.extension().is_some_and(|e| e == "svg")) {
-            let j = p
-                .file_stem()
-                .map(|s| s.to_string_lossy().trim_start_matches("joint_").replace('_', " "))
-                .unwrap_or_default();
-            captions.push(format!("Measured {j} angle over the normalised cycle, both arms, mean ± SD (IK)."));
-        }
-        figs.extend(joint_figs);
-        let svgs: Vec<&PathBuf> = figs.iter().filter(|p| p.extension().is_some_and(|e| e == "svg")).collect();
-        let mut md = format!("# {id}: lever propulsion report\n\n");
-        for fact in &facts {
-            let _ = writeln!(md, "- {fact}");
-        }
-        md.push('\n');
-        for (svg, cap) in svgs.iter().zip(&captions) {
-            let _ = writeln!(md, "![{cap}]({})\n\n*{cap}*\n", rel(svg));
-        }
-        md.push_str("## Tables\n\n");
-        for t in &tables {
-            let _ = writeln!(md, "- [{}]({})", rel(t), rel(t));
-        }
-        let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
-        let mut html = format!(
-            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{0}: lever propulsion report</title>\n\
-             <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;}}figure{{margin:1.5em 0;}}\
-             img{{max-width:100%;}}</style></head><body>\n<h1>{0}: lever propulsion report</h1>\n<ul>\n",
-            esc(id)
-        );
-        for fact in &facts {
-            let _ = writeln!(html, "<li>{}</li>", esc(fact));
-        }
-        html.push_str("</ul>\n");
-        for (svg, cap) in svgs.iter().zip(&captions) {
-            let _ = writeln!(
-                html,
-                "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",
-                esc(&rel(svg)),
-                esc(cap),
-                esc(cap)
-            );
-        }
-        html.push_str("<h2>Tables</h2>\n<ul>\n");
-        for t in &tables {
-            let _ = writeln!(html, "<li><a href=\"{0}\">{0}</a></li>", esc(&rel(t)));
-        }
-        html.push_str("</ul>\n</body></html>\n");
-        out.write_bytes(dir.join("report.md"), md.as_bytes())?;
-        out.write_bytes(dir.join("index.html"), html.as_bytes())?;
-        Ok(format!("{} figures, {} tables -> {}", svgs.len(), tables.len(), dir.display()))
+        let page = Page {
+            title: format!("{id}: lever propulsion report"),
+            facts: vec![
+                format!("Best criterion I = {} J/m ({best_alg}, seed {})", f(&best_i), opt["seed"]),
+                format!(
+                    "Best motion replayed for {} s: lever {}° to {}°, cycle {} s, {} cycles",
+                    opt["replay"]["seconds"],
+                    f(&opt["replay"]["lever_min_deg"]),
+                    f(&opt["replay"]["lever_max_deg"]),
+                    opt["replay"]["cycle_time_s"].as_f64().map_or("–".to_string(), |x| format!("{x:.2}")),
+                    opt["replay"]["cycles"]
+                ),
+                format!("Tuning: {rec_text}"),
+                playback_note,
+            ],
+            tables: vec![TextTable {
+                caption: "Measured vs simulated motion".into(),
+                header: vec!["metric".into(), "measured".into(), "simulated".into()],
+                rows: validation_rows(ctx)?,
+                note: "Full table: tables/validation.csv.".into(),
+            }]
+            .into_iter()
+            .filter(|t| !t.rows.is_empty())
+            .collect(),
+            figures: figs,
+            files,
+        };
+        out.write_bytes(dir.join("report.md"), page.markdown(&dir).as_bytes())?;
+        out.write_bytes(dir.join("index.html"), page.html(&dir).as_bytes())?;
+        Ok(format!("{} figures, {} files -> {}", page.figures.len(), page.files.len(), dir.display()))
     }
 }

@@ -1,0 +1,506 @@
+//! The subject report's figures (SVG + PNG, one style: [`crate::report::plot`],
+//! [`crate::report::range`]), each from the outputs of the stage that made its data.
+
+use super::ReportConfig;
+use crate::report::page::Figure;
+use crate::report::plot::{LineFigure, Series, Width};
+use crate::report::range::{Interval, RangeFigure, RangeSeries};
+use crate::stages::group::PAPER_TABLE1;
+use crate::stages::{Outputs, StageCtx, StageError};
+use crate::tables::Table;
+use std::path::{Path, PathBuf};
+
+pub(super) fn err(e: impl std::fmt::Display) -> StageError {
+    StageError::new(e.to_string())
+}
+
+pub(super) fn read_table(p: &Path) -> Result<Table, StageError> {
+    Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
+}
+
+pub(super) fn column(t: &Table, p: &Path, name: &str) -> Result<Vec<f64>, StageError> {
+    t.floats(name).ok_or_else(|| err(format!("{}: no numeric column {name}", p.display())))
+}
+
+pub(super) fn read_json(p: &Path) -> Result<serde_json::Value, StageError> {
+    let b = std::fs::read(p).map_err(|e| err(format!("{}: {e}", p.display())))?;
+    serde_json::from_slice(&b).map_err(|e| err(format!("{}: {e}", p.display())))
+}
+
+/// Draws a figure and registers its files with `out`; returns the SVG's path.
+pub(super) fn commit(
+    out: &mut Outputs,
+    stem: &Path,
+    draw: impl FnOnce(&Path) -> Result<Vec<PathBuf>, String>,
+) -> Result<PathBuf, StageError> {
+    let files = crate::report::draft_figure(stem, draw).map_err(err)?;
+    for (target, bytes) in &files {
+        out.write_bytes(target.clone(), bytes)?;
+    }
+    Ok(stem.with_extension("svg"))
+}
+
+fn line(out: &mut Outputs, cfg: &ReportConfig, fig: &LineFigure, stem: &Path) -> Result<PathBuf, StageError> {
+    commit(out, stem, |s| fig.write_scaled(s, cfg.png_scale))
+}
+
+/// The distinct items in order of first appearance (the lines of a figure, in table order).
+pub(super) fn unique_in_order<T: PartialEq>(items: impl Iterator<Item = T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
+    for x in items {
+        if !out.contains(&x) {
+            out.push(x);
+        }
+    }
+    out
+}
+
+/// The joints of one arm in model order, by base name (without `_r` / `_l`).
+pub const JOINTS: [&str; 7] =
+    ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
+
+/// Mean and SD (sample, NaN-skipping) per point over the rows of `curves`.
+fn mean_sd_curves(curves: &[Vec<f64>], n: usize) -> (Vec<f64>, Vec<f64>) {
+    (0..n)
+        .map(|k| {
+            let v: Vec<f64> = curves.iter().filter_map(|c| c.get(k).copied()).filter(|x| x.is_finite()).collect();
+            crate::tables::mean_sd(&v)
+        })
+        .unzip()
+}
+
+fn band(m: &[f64], sd: &[f64], k: f64) -> (Vec<f64>, Vec<f64>) {
+    (m.iter().zip(sd).map(|(a, b)| a - k * b).collect(), m.iter().zip(sd).map(|(a, b)| a + k * b).collect())
+}
+
+fn pm_label(k: f64) -> String {
+    if (k - 1.0).abs() < 1e-12 { "± SD".into() } else { format!("± {k} SD") }
+}
+
+/// Lever angle over the normalised cycle, measured mean ± k·SD against the simulated mean (the
+/// paper's Fig. 5), from derived/<s>/validate/curves.parquet; degrees.
+pub(super) fn lever_angle(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Figure, StageError> {
+    let p = ctx.out_path("validate", "curves.parquet");
+    let c = read_table(&p)?;
+    let pct = column(&c, &p, "percent")?;
+    let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect::<Vec<f64>>();
+    let (mm, ms, sm) = (
+        deg(column(&c, &p, "measured_mean_rad")?),
+        deg(column(&c, &p, "measured_sd_rad")?),
+        deg(column(&c, &p, "simulated_mean_rad")?),
+    );
+    let mut measured = Series::line(format!("measured (mean {})", pm_label(cfg.band_sd)), pct.clone(), mm.clone(), 0);
+    measured.band = Some(band(&mm, &ms, cfg.band_sd));
+    let mut simulated = Series::line("simulated", pct, sm, 2);
+    simulated.dashed = true;
+    let mut series = vec![measured];
+    if simulated.y.iter().any(|v| v.is_finite()) {
+        series.push(simulated);
+    }
+    let fig = LineFigure {
+        title: format!("{}: lever angle over the cycle", ctx.subject.id),
+        x_label: "cycle (%)".into(),
+        y_label: "lever angle (°)".into(),
+        series,
+        width: Width::Single,
+        log_y: false,
+    };
+    Ok(Figure {
+        svg: line(out, cfg, &fig, &dir.join("figures/lever_angle"))?,
+        caption: format!(
+            "Lever angle over the normalised cycle (push onset to push onset): measured mean {} (band) and the \
+             simulated best motion (dashed).",
+            pm_label(cfg.band_sd)
+        ),
+    })
+}
+
+/// Best-so-far criterion against objective evaluations per algorithm (GA vs CMA-ES), from
+/// derived/<s>/optimize/convergence.parquet.
+pub(super) fn convergence(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Figure, StageError> {
+    let p = ctx.out_path("optimize", "convergence.parquet");
+    let t = read_table(&p)?;
+    let algs = t.texts("algorithm").ok_or_else(|| err(format!("{}: no algorithm column", p.display())))?;
+    let (ev, best) = (column(&t, &p, "evaluations")?, column(&t, &p, "best_so_far")?);
+    let series: Vec<Series> = unique_in_order(algs.iter())
+        .iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let idx: Vec<usize> = (0..algs.len()).filter(|&i| algs[i] == **a).collect();
+            Series::line(
+                a.to_uppercase().replace("CMAES", "CMA-ES"),
+                idx.iter().map(|&i| ev[i]).collect(),
+                idx.iter().map(|&i| best[i]).collect(),
+                k + 1,
+            )
+        })
+        .collect();
+    let fig = LineFigure {
+        title: format!("{}: optimizer convergence", ctx.subject.id),
+        x_label: "objective evaluations".into(),
+        y_label: "best I (J/m)".into(),
+        series,
+        width: Width::Single,
+        log_y: false,
+    };
+    Ok(Figure {
+        svg: line(out, cfg, &fig, &dir.join("figures/convergence"))?,
+        caption: "Optimizer convergence: best criterion so far (energy per distance, J/m) against objective \
+                  evaluations, per algorithm."
+            .into(),
+    })
+}
+
+/// The tuning curve: criterion per lever length (one line per gear ratio / pivot combination),
+/// the recommended setting in the title; returns the figure and the recommendation's text.
+pub(super) fn tuning(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<(Figure, String), StageError> {
+    let p = ctx.out_path("tune", "settings.parquet");
+    let s = read_table(&p)?;
+    let (len, crit) = (column(&s, &p, "lever_length_m")?, column(&s, &p, "criterion")?);
+    let (gear, dx, dy) = (column(&s, &p, "gear_ratio")?, column(&s, &p, "pivot_dx_m")?, column(&s, &p, "pivot_dy_m")?);
+    let combos = unique_in_order((0..len.len()).map(|i| (gear[i], dx[i], dy[i])));
+    let series: Vec<Series> = combos
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let mut idx: Vec<usize> = (0..len.len()).filter(|&i| (gear[i], dx[i], dy[i]) == *c).collect();
+            idx.sort_by(|&a, &b| len[a].total_cmp(&len[b]));
+            let mut ser = Series::line(
+                format!("G {:.2}, pivot {:+.0}/{:+.0} mm", c.0, 1e3 * c.1, 1e3 * c.2),
+                idx.iter().map(|&i| len[i]).collect(),
+                idx.iter().map(|&i| crit[i]).collect(),
+                k + 1,
+            );
+            ser.points = true;
+            ser
+        })
+        .collect();
+    let rec = read_json(&ctx.out_path("tune", "recommendation.json"))?;
+    let rec_text = match rec["setting"]["lever_length_m"].as_f64() {
+        Some(l) => format!(
+            "recommended: lever {:.3} m, G {:.2} (I = {:.1} J/m)",
+            l,
+            rec["setting"]["gear_ratio"].as_f64().unwrap_or(f64::NAN),
+            rec["criterion"].as_f64().unwrap_or(f64::NAN)
+        ),
+        None => "no setting propelled the chair".to_string(),
+    };
+    let fig = LineFigure {
+        title: format!("{}: {rec_text}", ctx.subject.id),
+        x_label: "lever length (m)".into(),
+        y_label: "I (J/m)".into(),
+        series,
+        width: Width::Single,
+        log_y: false,
+    };
+    let f = Figure {
+        svg: line(out, cfg, &fig, &dir.join("figures/tuning"))?,
+        caption: "Virtual fitting: criterion I (J/m) of the re-optimised motion per lever length; each line one \
+                  gear ratio and pivot offset."
+            .into(),
+    };
+    Ok((f, rec_text))
+}
+
+/// Joint-angle figures (the paper's Fig. 3): per joint, both arms as mean ± k·SD over the subject's
+/// cycles, time-normalised push onset to next push onset, in degrees.
+pub(super) fn joint_angles(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Vec<Figure>, StageError> {
+    let n = cfg.curve_points;
+    let mut curves: Vec<[Vec<Vec<f64>>; 2]> = vec![[Vec::new(), Vec::new()]; JOINTS.len()];
+    for t in super::joint_trials(ctx) {
+        let ik_p = ctx.out_path("ik", &format!("{}.parquet", t.name));
+        let ts = crate::parquet_io::read_timeseries(&ik_p).map_err(|e| err(format!("{}: {e}", ik_p.display())))?;
+        let cyc_p = crate::stages::cycles::cycles_path(ctx, &t.name);
+        let cyc = read_table(&cyc_p)?;
+        let (t0, t1) = (column(&cyc, &cyc_p, "push_onset_s")?, column(&cyc, &cyc_p, "end_s")?);
+        for (j, base) in JOINTS.iter().enumerate() {
+            for (side, sfx) in ["_r", "_l"].iter().enumerate() {
+                let Some(ch) = ts.channel(&format!("q.{base}{sfx}")) else { continue };
+                let crate::series::Samples::Scalar(q) = &ch.samples else { continue };
+                for (a, b) in t0.iter().zip(&t1) {
+                    let c = crate::cycles::stats::normalise_inclusive(q, ts.rate_hz, ts.start_s, *a, *b, n);
+                    curves[j][side].push(c.into_iter().map(f64::to_degrees).collect());
+                }
+            }
+        }
+    }
+    let pct: Vec<f64> = (0..n).map(|k| 100.0 * k as f64 / (n - 1) as f64).collect();
+    let mut figs = Vec::new();
+    for (j, base) in JOINTS.iter().enumerate() {
+        let mut series = Vec::new();
+        for (side, label) in ["right arm", "left arm"].iter().enumerate() {
+            if curves[j][side].is_empty() {
+                continue;
+            }
+            let (m, sd) = mean_sd_curves(&curves[j][side], n);
+            let mut s = Series::line(
+                format!("{label} (mean {}, {} cycles)", pm_label(cfg.band_sd), curves[j][side].len()),
+                pct.clone(),
+                m.clone(),
+                side + 1,
+            );
+            s.band = Some(band(&m, &sd, cfg.band_sd));
+            s.dashed = side == 1;
+            series.push(s);
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let name = base.replace('_', " ");
+        let fig = LineFigure {
+            title: format!("{}: {name}", ctx.subject.id),
+            x_label: "cycle (%)".into(),
+            y_label: "joint angle (°)".into(),
+            series,
+            width: Width::Single,
+            log_y: false,
+        };
+        figs.push(Figure {
+            svg: line(out, cfg, &fig, &dir.join(format!("figures/joint_{base}")))?,
+            caption: format!(
+                "Measured {name} angle (IK) over the normalised cycle, both arms, mean {}.",
+                pm_label(cfg.band_sd)
+            ),
+        });
+    }
+    Ok(figs)
+}
+
+/// Torque ranges per joint against the paper's Table 1: per arm the mean over cycles of each
+/// cycle's minimum and maximum torque (bar), ± k·SD whiskers, from derived/<s>/envelopes/
+/// summary.parquet; the paper's mean ± SD over its subjects beside. Two figures (shoulder;
+/// elbow, forearm and wrist) so the small distal torques stay readable.
+pub(super) fn torque_ranges(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Vec<Figure>, StageError> {
+    let p = crate::stages::envelopes::summary_path(ctx);
+    let t = read_table(&p)?;
+    let joints = t.texts("joint").ok_or_else(|| err(format!("{}: no joint column", p.display())))?.to_vec();
+    let (lo, lo_sd, hi, hi_sd) = (
+        column(&t, &p, "mean_tau_min_nm")?,
+        column(&t, &p, "sd_tau_min_nm")?,
+        column(&t, &p, "mean_tau_max_nm")?,
+        column(&t, &p, "sd_tau_max_nm")?,
+    );
+    let k = cfg.band_sd;
+    let row = |j: &str| joints.iter().position(|x| x == j);
+    let mut figs = Vec::new();
+    for (stem, part, rows) in
+        [("torque_ranges_shoulder", "shoulder", 0..3), ("torque_ranges_distal", "elbow, forearm and wrist", 3..7)]
+    {
+        let paper: Vec<_> = PAPER_TABLE1[rows].iter().collect();
+        let mut series = Vec::new();
+        for (s, (sfx, label)) in [("_r", "right arm"), ("_l", "left arm")].iter().enumerate() {
+            let intervals: Vec<Interval> = paper
+                .iter()
+                .enumerate()
+                .filter_map(|(c, pr)| {
+                    row(&format!("{}{sfx}", pr.1)).map(|i| Interval {
+                        category: c,
+                        lo: lo[i],
+                        hi: hi[i],
+                        lo_err: k * lo_sd[i],
+                        hi_err: k * hi_sd[i],
+                    })
+                })
+                .collect();
+            if !intervals.is_empty() {
+                series.push(RangeSeries { label: format!("{label} (mean {})", pm_label(k)), colour: s + 1, intervals });
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        series.push(RangeSeries {
+            label: "paper Table 1 (mean ± SD)".into(),
+            colour: 0,
+            intervals: paper
+                .iter()
+                .enumerate()
+                .map(|(c, pr)| Interval { category: c, lo: pr.2, hi: pr.4, lo_err: pr.3, hi_err: pr.5 })
+                .collect(),
+        });
+        let fig = RangeFigure {
+            title: format!("{}: joint torque range, {part}", ctx.subject.id),
+            x_label: "joint torque (N·m)".into(),
+            categories: paper.iter().map(|pr| pr.0.to_string()).collect(),
+            series,
+            references: Vec::new(),
+            width: Width::Double,
+            png_scale: cfg.png_scale,
+        };
+        figs.push(Figure {
+            svg: commit(out, &dir.join(format!("figures/{stem}")), |s| fig.write(s))?,
+            caption: format!(
+                "Range of joint torque, {part}: per arm the mean over cycles of each cycle's minimum and maximum \
+                 (bar) with {} whiskers, beside the paper's Table 1 (mean ± SD over its 5 subjects; its signs are \
+                 not defined, compare widths).",
+                pm_label(k).trim_start_matches("± ")
+            ),
+        });
+    }
+    Ok(figs)
+}
+
+/// Cycle time and push share per cycle (each trial its own line of points) against the paper's
+/// 0.9 s and 47.4 %, from derived/<s>/cycles/<trial>.cycles.parquet.
+pub(super) fn cycle_stats(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Vec<Figure>, StageError> {
+    let mut per_trial = Vec::new();
+    for t in crate::stages::cycles::propulsion_trials(ctx) {
+        let p = crate::stages::cycles::cycles_path(ctx, &t.name);
+        let c = read_table(&p)?;
+        per_trial.push((t.name.clone(), column(&c, &p, "cycle_time_s")?, column(&c, &p, "push_percent")?));
+    }
+    let paper = |m: &str| crate::stages::group::PAPER_CYCLE.iter().find(|x| x.0 == m).map_or(f64::NAN, |x| x.1);
+    let mut figs = Vec::new();
+    for (stem, metric, y_label, unit, pick) in [
+        ("cycle_time", "cycle_time_s", "cycle time (s)", "s", 0usize),
+        ("push_share", "push_percent", "push phase (% of cycle)", "%", 1),
+    ] {
+        let mut series: Vec<Series> = per_trial
+            .iter()
+            .enumerate()
+            .map(|(k, (name, ct, pp))| {
+                let y = if pick == 0 { ct.clone() } else { pp.clone() };
+                let mut s = Series::line(name.clone(), (1..=y.len()).map(|i| i as f64).collect(), y, k + 1);
+                s.points = true;
+                s
+            })
+            .collect();
+        let n_max = per_trial.iter().map(|t| t.1.len()).max().unwrap_or(0);
+        let reference = paper(metric);
+        if n_max > 0 && reference.is_finite() {
+            let mut r =
+                Series::line(format!("paper ({reference} {unit})"), vec![1.0, n_max as f64], vec![reference; 2], 0);
+            r.dashed = true;
+            series.push(r);
+        }
+        if per_trial.iter().all(|t| t.1.is_empty()) {
+            continue;
+        }
+        let fig = LineFigure {
+            title: format!("{}: {}", ctx.subject.id, y_label.split(" (").next().unwrap_or(y_label)),
+            x_label: "cycle number".into(),
+            y_label: y_label.into(),
+            series,
+            width: Width::Single,
+            log_y: false,
+        };
+        figs.push(Figure {
+            svg: line(out, cfg, &fig, &dir.join(format!("figures/{stem}")))?,
+            caption: format!(
+                "{} per detected cycle, each trial its own line, against the paper's mean ({reference} {unit}, dashed).",
+                y_label.split(" (").next().unwrap_or(y_label).replace("push phase", "Push phase share")
+            )
+            .replace("cycle time", "Cycle time"),
+        });
+    }
+    Ok(figs)
+}
+
+/// Marker residuals per marker: the RMS distance between measured and model marker over the
+/// solved frames (mm), one bar per trial, from derived/<s>/ik/<trial>.report.json.
+pub(super) fn marker_residuals(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    dir: &Path,
+) -> Result<Option<Figure>, StageError> {
+    let mut names: Vec<String> = Vec::new();
+    let mut per_trial: Vec<(String, Vec<(String, f64)>)> = Vec::new();
+    for t in super::joint_trials(ctx) {
+        let r = read_json(&ctx.out_path("ik", &format!("{}.report.json", t.name)))?;
+        let mut v = Vec::new();
+        if let Some(m) = r["markers"].as_object() {
+            for (name, x) in m {
+                if let Some(rms) = x["rms_residual_m"].as_f64() {
+                    if !names.contains(name) {
+                        names.push(name.clone());
+                    }
+                    v.push((name.clone(), 1e3 * rms));
+                }
+            }
+        }
+        per_trial.push((t.name.clone(), v));
+    }
+    if names.is_empty() {
+        return Ok(None);
+    }
+    // Right-arm markers first, then left, then the rest (ISB naming: leading R / L), each sorted.
+    let key = |n: &str| {
+        (
+            if n.starts_with('R') {
+                0
+            } else if n.starts_with('L') {
+                1
+            } else {
+                2
+            },
+            n.to_string(),
+        )
+    };
+    names.sort_by_key(|n| key(n));
+    let series: Vec<RangeSeries> = per_trial
+        .iter()
+        .enumerate()
+        .map(|(k, (trial, v))| RangeSeries {
+            label: trial.clone(),
+            colour: k + 1,
+            intervals: v
+                .iter()
+                .filter_map(|(n, mm)| {
+                    names.iter().position(|x| x == n).map(|c| Interval {
+                        category: c,
+                        lo: 0.0,
+                        hi: *mm,
+                        lo_err: f64::NAN,
+                        hi_err: f64::NAN,
+                    })
+                })
+                .collect(),
+        })
+        .collect();
+    let fig = RangeFigure {
+        title: format!("{}: IK marker residuals", ctx.subject.id),
+        x_label: "RMS residual (mm)".into(),
+        categories: names,
+        series,
+        references: Vec::new(),
+        width: Width::Single,
+        png_scale: cfg.png_scale,
+    };
+    Ok(Some(Figure {
+        svg: commit(out, &dir.join("figures/marker_residuals"), |s| fig.write(s))?,
+        caption: "Inverse kinematics: RMS distance between each measured marker and its model marker over the \
+                  frames where it was seen (mm), per trial."
+            .into(),
+    }))
+}

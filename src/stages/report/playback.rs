@@ -1,0 +1,86 @@
+//! Gathers the subject's playback ([`crate::report::playback`]): one source per joint trial
+//! (`/measured/<trial>`: the preprocessed markers, the model posed by the trial's IK angles, the
+//! levers) and `/simulated` (the optimizer's best motion, replayed).
+//!
+//! Levers: drawn from the subject's chair pivots ([`crate::sim::job::subject_plant`], the chair
+//! the simulations use) to the handle at the lever angle. Measured trials have one measured lever
+//! angle (`lever_angle`, the instrumented side); both levers are drawn at it, as the inverse
+//! dynamics assume a mirror-symmetric push. Trials without a lever angle show no levers.
+
+use super::figures::err;
+use crate::report::playback::{Counts, LeverTrack, Source, playback_mcap};
+use crate::series::{Samples, TimeSeries};
+use crate::sim::plant::Plant;
+use crate::stages::{StageCtx, StageError};
+use std::collections::BTreeMap;
+
+fn scalar<'a>(ts: &'a TimeSeries, name: &str) -> Option<&'a [f64]> {
+    match ts.channel(name).map(|c| &c.samples) {
+        Some(Samples::Scalar(v)) => Some(v.as_slice()),
+        _ => None,
+    }
+}
+
+/// Both levers' tracks from per-side angle series on one time base (rad).
+fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]) -> Vec<LeverTrack> {
+    let pivots = plant.params().pivot_m;
+    ["lever_angle_r", "lever_angle_l"]
+        .iter()
+        .enumerate()
+        .filter_map(|(side, name)| {
+            let a = angles[side]?;
+            Some(LeverTrack {
+                name: (*name).into(),
+                angle_rad: a.to_vec(),
+                rate_hz,
+                start_s,
+                ends: a.iter().map(|&th| [pivots[side], plant.handle_point(side, th)]).collect(),
+            })
+        })
+        .collect()
+}
+
+/// The playback file's bytes and messages per topic, at `rate_hz` frames per second.
+pub(super) fn build(ctx: &StageCtx, rate_hz: f64) -> Result<(Vec<u8>, Counts), StageError> {
+    let read =
+        |p: &std::path::Path| crate::parquet_io::read_timeseries(p).map_err(|e| err(format!("{}: {e}", p.display())));
+    let model = crate::stages::id::load_model(&crate::stages::model::urdf_path(ctx))?;
+    let params = crate::sim::job::subject_plant(ctx.cfg, ctx.subject, &model, &[]).map_err(err)?;
+    let plant = Plant::new(&model, params).map_err(err)?;
+    let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
+    for t in super::joint_trials(ctx) {
+        let ik = read(&crate::stages::ik::output_path(ctx, &t.name))?;
+        let markers = read(&crate::stages::preprocess::output_path(ctx, &t.name))?;
+        series.push((format!("/measured/{}", t.name), ik, Some(markers)));
+    }
+    series.push(("/simulated".into(), read(&crate::stages::optimize::best_motion_path(ctx))?, None));
+    let mut sources = Vec::new();
+    for (k, (topic, angles, markers)) in series.iter().enumerate() {
+        let lever_tracks = match markers {
+            Some(m) => {
+                let a = scalar(m, "lever_angle");
+                levers(&plant, m.rate_hz, m.start_s, [a, a])
+            }
+            None => levers(
+                &plant,
+                angles.rate_hz,
+                angles.start_s,
+                [scalar(angles, "lever_angle_r"), scalar(angles, "lever_angle_l")],
+            ),
+        };
+        let colour = if k + 1 == series.len() { [0.835, 0.369, 0.0, 1.0] } else { [0.0, 0.447, 0.698, 1.0] };
+        sources.push(Source {
+            topic: topic.clone(),
+            model: &model,
+            angles,
+            markers: markers.as_ref(),
+            levers: lever_tracks,
+            colour,
+        });
+    }
+    let mut meta = BTreeMap::new();
+    meta.insert("subject".to_string(), ctx.subject.id.clone());
+    meta.insert("frame".to_string(), "isb: X forward, Y up, Z right (m); /tf places it in a Z-up world".to_string());
+    meta.insert("generator".to_string(), format!("propel {}", env!("CARGO_PKG_VERSION")));
+    playback_mcap(&sources, rate_hz, &meta).map_err(err)
+}
