@@ -3,23 +3,11 @@
 //! with pyarrow), else target/pyenv (created here with pip when missing).
 
 use propel::series::{Channel, ChannelKind, Event, TimeSeries};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 fn python_with_pyarrow() -> PathBuf {
-    if let Some(p) = std::env::var_os("PROPEL_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyenv");
-    let py = venv.join("bin/python");
-    let ok = |py: &Path| Command::new(py).args(["-c", "import pyarrow"]).status().is_ok_and(|s| s.success());
-    if !ok(&py) {
-        let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
-        assert!(st.success(), "cannot create {}", venv.display());
-        let st = Command::new(venv.join("bin/pip")).args(["install", "--quiet", "pyarrow>=15"]).status().expect("pip");
-        assert!(st.success(), "pip install pyarrow failed");
-    }
-    py
+    crate::util::python_with(&[("pyarrow", "pyarrow>=15")])
 }
 
 #[test]

@@ -49,3 +49,46 @@ pub fn data_files(dir: &Path) -> Vec<PathBuf> {
     v.sort();
     v
 }
+
+/// A Python interpreter that imports each `(module, pip requirement)` of `modules`:
+/// PROPEL_PYTHON when set (.ci/run points it at a venv with every test package), else
+/// target/pyenv, created and pip-installed here when a module is missing.
+pub fn python_with(modules: &[(&str, &str)]) -> PathBuf {
+    if let Some(p) = std::env::var_os("PROPEL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyenv");
+    let py = venv.join("bin/python");
+    if !py.exists() {
+        let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
+        assert!(st.success(), "cannot create {}", venv.display());
+    }
+    for (module, req) in modules {
+        let ok = Command::new(&py).args(["-c", &format!("import {module}")]).status().is_ok_and(|s| s.success());
+        if !ok {
+            let st = Command::new(venv.join("bin/pip")).args(["install", "--quiet", req]).status().expect("pip");
+            assert!(st.success(), "pip install {req} failed");
+        }
+    }
+    py
+}
+
+/// The JSON-schema index (dist/jsonschema/index.js) of the npm package @foxglove/schemas:
+/// PROPEL_FOXGLOVE_SCHEMAS when set (.ci/run), else target/node, npm-installed here when missing.
+pub fn foxglove_schemas() -> PathBuf {
+    if let Some(p) = std::env::var_os("PROPEL_FOXGLOVE_SCHEMAS") {
+        return PathBuf::from(p);
+    }
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/node");
+    let index = dir.join("node_modules/@foxglove/schemas/dist/jsonschema/index.js");
+    if !index.exists() {
+        std::fs::create_dir_all(&dir).unwrap();
+        let st = Command::new("npm")
+            .current_dir(&dir)
+            .args(["install", "--no-audit", "--no-fund", "@foxglove/schemas@2.1.0"])
+            .status()
+            .expect("npm");
+        assert!(st.success(), "npm install @foxglove/schemas failed");
+    }
+    index
+}
