@@ -180,7 +180,8 @@ pub fn table1(subjects: &[(String, Table)]) -> Result<Table, StageError> {
     Ok(t)
 }
 
-fn pm(m: f64, s: f64, d: usize) -> String {
+/// `m ± s` with `d` decimals (`m` alone without a finite SD, `–` without a finite mean).
+pub(super) fn pm(m: f64, s: f64, d: usize) -> String {
     match (m.is_finite(), s.is_finite()) {
         (true, true) => format!("{m:.d$} ± {s:.d$}"),
         (true, false) => format!("{m:.d$}"),

@@ -14,7 +14,7 @@
 //! option redraws it and nothing else.
 
 use super::StageError;
-use super::group::{PAPER_CYCLE, PAPER_TABLE1, cached_step, group_dir};
+use super::group::{PAPER_CYCLE, PAPER_TABLE1, cached_step, group_dir, pm};
 use crate::config::Config;
 use crate::report::page::{Figure, Page, TextTable};
 use crate::report::plot::Width;
@@ -39,14 +39,6 @@ fn err(e: impl std::fmt::Display) -> StageError {
 
 fn read(p: &Path) -> Result<Table, StageError> {
     Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
-}
-
-fn pm(m: f64, s: f64, d: usize) -> String {
-    match (m.is_finite(), s.is_finite()) {
-        (true, true) => format!("{m:.d$} ± {s:.d$}"),
-        (true, false) => format!("{m:.d$}"),
-        _ => "–".into(),
-    }
 }
 
 /// Value of column `c` in the row whose `key` column equals `k`.

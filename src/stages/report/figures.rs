@@ -56,7 +56,7 @@ pub(super) fn unique_in_order<T: PartialEq>(items: impl Iterator<Item = T>) -> V
 }
 
 /// The joints of one arm in model order, by base name (without `_r` / `_l`).
-pub const JOINTS: [&str; 7] =
+const JOINTS: [&str; 7] =
     ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
 
 /// Mean and SD (sample, NaN-skipping) per point over the rows of `curves`.

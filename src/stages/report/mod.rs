@@ -31,8 +31,6 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-pub use figures::JOINTS;
-
 pub struct ReportStage;
 
 pub const NAME: &str = "report";
