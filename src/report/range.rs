@@ -4,8 +4,9 @@
 //! lines (e.g. a published value). Same style as [`super::plot`]: the shipped DejaVu Sans, the
 //! Okabe–Ito palette, SVG at the [`Width`]'s px size (1 px = 0.25 mm) and PNG at `png_scale`× it.
 //!
-//! Layout: the k-th of n series sits at its row's centre + (k − (n − 1)/2) · 0.8/n rows (down the
-//! page), so the series of one category sit side by side. The SVG height is the Width's height, or
+//! Layout: in each row, the k-th of the n series with a mark there sits at the row's centre +
+//! (k − (n − 1)/2) · 0.8/n rows (down the page), so the series of one category sit side by side
+//! and a row with one series is centred. The SVG height is the Width's height, or
 //! `60 + legend + 14 · rows · max(1, ⌈n/2⌉)` px when that is taller (each series keeps ≥ 5.6 px),
 //! where `legend = 10 · entries + 10` px is a band above the first row that holds the legend, so
 //! the legend never covers a bar. Category names longer than 45 % of the width are shortened
@@ -139,20 +140,26 @@ impl RangeFigure {
         (self.rows() - 1 - cat) as f64
     }
 
-    /// Vertical offset (rows, up positive) of series k: the first series is uppermost in a row.
-    fn series_offset(&self, k: usize) -> f64 {
-        let n = self.series.len().max(1) as f64;
-        -((k as f64) - (n - 1.0) / 2.0) * 0.8 / n
+    /// Vertical offset (rows, up positive) of series k in category `cat`, among the series that
+    /// have a mark there (a row with one series is centred): the first series is uppermost.
+    fn series_offset(&self, cat: usize, k: usize) -> f64 {
+        let present: Vec<usize> = (0..self.series.len())
+            .filter(|&j| {
+                self.series[j].intervals.iter().any(|iv| iv.category == cat && (iv.lo.is_finite() || iv.hi.is_finite()))
+            })
+            .collect();
+        let n = present.len().max(1) as f64;
+        let pos = present.iter().position(|&j| j == k).unwrap_or(0) as f64;
+        -(pos - (n - 1.0) / 2.0) * 0.8 / n
     }
 
     /// The marks of series k that fall on an existing category.
     fn marks(&self, k: usize) -> Vec<Mark> {
         let Some(s) = self.series.get(k) else { return Vec::new() };
-        let off = self.series_offset(k);
         s.intervals
             .iter()
             .filter(|iv| iv.category < self.rows())
-            .filter_map(|iv| mark(iv, self.row_y(iv.category) + off))
+            .filter_map(|iv| mark(iv, self.row_y(iv.category) + self.series_offset(iv.category, k)))
             .collect()
     }
 

@@ -24,7 +24,7 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 
 /// Bump when the group report changes.
-pub const GROUP_REPORT_VERSION: u32 = 1;
+pub const GROUP_REPORT_VERSION: u32 = 2;
 /// Record name in derived/group/manifest.json.
 pub const GROUP_REPORT_RECORD: &str = "group_report";
 
