@@ -46,7 +46,10 @@ pub const GROUP_RECORD: &str = "group";
 
 /// One row of the paper's Table 1: (paper joint, propel joint base name, min mean, min SD,
 /// max mean, max SD), N·m.
-pub const PAPER_TABLE1: [(&str, &str, f64, f64, f64, f64); 7] = [
+pub type PaperRow = (&'static str, &'static str, f64, f64, f64, f64);
+
+/// The paper's Table 1 (see [`PaperRow`]).
+pub const PAPER_TABLE1: [PaperRow; 7] = [
     ("Shoulder elevation", "shoulder_elv", -143.0, 27.0, 83.0, 17.0),
     ("Elevation angle", "shoulder_elv_plane", -6.9, 0.6, 12.1, 3.0),
     ("Shoulder rotation", "shoulder_rot", -66.0, 24.0, 78.0, 21.0),
@@ -72,8 +75,14 @@ fn rel(cfg: &Config, p: &Path) -> String {
     p.strip_prefix(&cfg.root).unwrap_or(p).to_string_lossy().replace('\\', "/")
 }
 
+/// Value of column `c` in the row whose text column `key` equals `k` (NaN when either is missing).
+pub(super) fn cell(t: &Table, key: &str, k: &str, c: &str) -> f64 {
+    let row = t.texts(key).and_then(|v| v.iter().position(|x| x == k));
+    row.and_then(|r| t.floats(c).and_then(|v| v.get(r).copied())).unwrap_or(f64::NAN)
+}
+
 /// The paper's Table 1 row of a propel joint (`_r`/`_l` suffix optional).
-pub fn paper_row(joint: &str) -> Option<&'static (&'static str, &'static str, f64, f64, f64, f64)> {
+pub fn paper_row(joint: &str) -> Option<&'static PaperRow> {
     let base = joint.strip_suffix("_r").or_else(|| joint.strip_suffix("_l")).unwrap_or(joint);
     PAPER_TABLE1.iter().find(|r| r.1 == base)
 }
@@ -134,10 +143,7 @@ pub fn table1(subjects: &[(String, Table)]) -> Result<Table, StageError> {
         (k, j.ends_with("_l"), j.to_string())
     };
     joints.sort_by_key(|j| order(j));
-    let value = |t: &Table, j: &str, c: &str| -> f64 {
-        let row = t.texts("joint").and_then(|v| v.iter().position(|x| x == j));
-        row.and_then(|r| t.floats(c).and_then(|v| v.get(r).copied())).unwrap_or(f64::NAN)
-    };
+    let value = |t: &Table, j: &str, c: &str| cell(t, "joint", j, c);
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut n = Vec::new();
     for j in &joints {

@@ -14,7 +14,7 @@
 //! option redraws it and nothing else.
 
 use super::StageError;
-use super::group::{PAPER_CYCLE, PAPER_TABLE1, cached_step, group_dir, pm};
+use super::group::{PAPER_CYCLE, PAPER_TABLE1, PaperRow, cached_step, cell, group_dir, pm};
 use crate::config::Config;
 use crate::report::page::{Figure, Page, TextTable};
 use crate::report::plot::Width;
@@ -41,12 +41,6 @@ fn read(p: &Path) -> Result<Table, StageError> {
     Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
 }
 
-/// Value of column `c` in the row whose `key` column equals `k`.
-fn cell(t: &Table, key: &str, k: &str, c: &str) -> f64 {
-    let row = t.texts(key).and_then(|v| v.iter().position(|x| x == k));
-    row.and_then(|r| t.floats(c).and_then(|v| v.get(r).copied())).unwrap_or(f64::NAN)
-}
-
 /// Writes a range figure atomically beside `stem`; returns the SVG path and every file.
 fn write_figure(fig: &RangeFigure, stem: &Path, written: &mut Vec<PathBuf>) -> Result<PathBuf, StageError> {
     for (target, bytes) in crate::report::draft_figure(stem, |s| fig.write(s)).map_err(err)? {
@@ -54,6 +48,20 @@ fn write_figure(fig: &RangeFigure, stem: &Path, written: &mut Vec<PathBuf>) -> R
         written.push(target);
     }
     Ok(stem.with_extension("svg"))
+}
+
+/// The paper's Table 1 rows `paper` as a range series in black, category i = `paper[i]`: mean
+/// minimum to mean maximum torque with the SDs as whiskers (N·m).
+pub(crate) fn paper_table1_series(paper: &[PaperRow], label: &str) -> RangeSeries {
+    RangeSeries {
+        label: label.into(),
+        colour: 0,
+        intervals: paper
+            .iter()
+            .enumerate()
+            .map(|(c, pr)| Interval { category: c, lo: pr.2, hi: pr.4, lo_err: pr.3, hi_err: pr.5 })
+            .collect(),
+    }
 }
 
 /// Builds reports/group/ when derived/group/cycle_stats.parquet exists (None otherwise); returns
@@ -160,15 +168,7 @@ fn build(
                     .collect();
                 series.push(RangeSeries { label: format!("{label} ({n_sub} subjects)"), colour: k + 1, intervals });
             }
-            series.push(RangeSeries {
-                label: "paper Table 1".into(),
-                colour: 0,
-                intervals: paper
-                    .iter()
-                    .enumerate()
-                    .map(|(c, pr)| Interval { category: c, lo: pr.2, hi: pr.4, lo_err: pr.3, hi_err: pr.5 })
-                    .collect(),
-            });
+            series.push(paper_table1_series(paper, "paper Table 1"));
             let fig = RangeFigure {
                 title: format!("Joint torque range, {part}: propel vs the paper"),
                 x_label: "joint torque (N·m)".into(),

@@ -311,7 +311,7 @@ pub(super) fn torque_ranges(
     for (stem, part, rows) in
         [("torque_ranges_shoulder", "shoulder", 0..3), ("torque_ranges_distal", "elbow, forearm and wrist", 3..7)]
     {
-        let paper: Vec<_> = PAPER_TABLE1[rows].iter().collect();
+        let paper = &PAPER_TABLE1[rows];
         let mut series = Vec::new();
         for (s, (sfx, label)) in [("_r", "right arm"), ("_l", "left arm")].iter().enumerate() {
             let intervals: Vec<Interval> = paper
@@ -334,15 +334,7 @@ pub(super) fn torque_ranges(
         if series.is_empty() {
             continue;
         }
-        series.push(RangeSeries {
-            label: "paper Table 1 (mean ± SD)".into(),
-            colour: 0,
-            intervals: paper
-                .iter()
-                .enumerate()
-                .map(|(c, pr)| Interval { category: c, lo: pr.2, hi: pr.4, lo_err: pr.3, hi_err: pr.5 })
-                .collect(),
-        });
+        series.push(crate::stages::group_report::paper_table1_series(paper, "paper Table 1 (mean ± SD)"));
         let fig = RangeFigure {
             title: format!("{}: joint torque range, {part}", ctx.subject.id),
             x_label: "joint torque (N·m)".into(),
