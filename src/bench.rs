@@ -173,7 +173,7 @@ fn compute_per_frame(dir: &Path) -> Result<String, String> {
         crate::ik::trial::solve_series(&mut solver, &pre, &map, &mut totals)?;
         t_ik.push(t.elapsed().as_nanos() as f64 / n);
         let t = Instant::now();
-        crate::stages::id::inverse_dynamics(&model, &ik, Some(&pre), Some(crate::config::Side::Right), &cfg.id)
+        crate::stages::id::inverse_dynamics(&model, &ik, Some(&pre), Some(crate::types::Side::Right), &cfg.id)
             .map_err(|e| e.to_string())?;
         t_id.push(t.elapsed().as_nanos() as f64 / n);
     }

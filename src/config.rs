@@ -29,6 +29,7 @@
 //!   sync_event = "sync"
 //! ```
 
+use crate::types::{Interface, Sex, Side};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -193,13 +194,6 @@ impl Default for PreprocessConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Sex {
-    Male,
-    Female,
-}
-
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Subject {
@@ -220,20 +214,6 @@ pub struct Subject {
 pub enum TrialKind {
     Static,
     Propulsion,
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Interface {
-    Lever,
-    Handrim,
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Side {
-    Left,
-    Right,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

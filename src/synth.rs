@@ -91,12 +91,12 @@
 //!   posture and the generating model's segment lengths and geometry.
 
 use crate::anthro::arm_urdf::{self, ArmModelParams, MarkerOffsets};
-use crate::config::Sex;
 use crate::dynamics::{self, Data, ExternalWrench};
 use crate::model::{Model, markers, urdf};
 use crate::readers::c3d::{C3dEvent, C3dWriteSpec, write_c3d};
 use crate::readers::lever_force::{LeverForce, write_csv};
 use crate::series::{Channel, ChannelKind, Event, TimeSeries};
+use crate::types::Sex;
 use nalgebra::{DMatrix, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -57,7 +57,7 @@
 //! measurements.
 
 use super::deleva::{self, Segment, SegmentParams};
-use crate::config::{Sex, Side};
+use crate::types::{Sex, Side};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -73,7 +73,7 @@ pub const ARM_JOINTS: [&str; 7] =
 pub fn joint_names() -> Vec<String> {
     [Side::Right, Side::Left]
         .iter()
-        .flat_map(|&s| ARM_JOINTS.iter().map(move |j| format!("{j}{}", suffix(s))))
+        .flat_map(|&s| ARM_JOINTS.iter().map(move |j| format!("{j}{}", s.suffix())))
         .collect()
 }
 
@@ -142,40 +142,6 @@ const JOINT_LINKS: [(&str, &str); 7] = [
     ("radius", "carpal"),
     ("carpal", "hand"),
 ];
-
-/// `_r` / `_l`.
-pub fn suffix(side: Side) -> &'static str {
-    match side {
-        Side::Right => "_r",
-        Side::Left => "_l",
-    }
-}
-
-/// `R` / `L` (marker-name prefix).
-pub fn prefix(side: Side) -> &'static str {
-    match side {
-        Side::Right => "R",
-        Side::Left => "L",
-    }
-}
-
-/// +1 for the right side (its lateral direction is +Z), -1 for the left.
-pub fn lateral_sign(side: Side) -> f64 {
-    match side {
-        Side::Right => 1.0,
-        Side::Left => -1.0,
-    }
-}
-
-/// Mirror of a point in the sagittal plane (z negated).
-fn mirror_point(p: [f64; 3]) -> [f64; 3] {
-    [p[0], p[1], -p[2]]
-}
-
-/// Mirror of a rotation axis in the sagittal plane (an axial vector: x and y negated).
-fn mirror_axis(a: [f64; 3]) -> [f64; 3] {
-    [-a[0], -a[1], a[2]]
-}
 
 /// Everything the arm model is built from. Units SI; positions in m.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -340,7 +306,7 @@ impl ArmModelParams {
         let g = self.grip_offset_m.unwrap_or([0.0, -self.hand().length_m, 0.0]);
         match side {
             Side::Right => g,
-            Side::Left => mirror_point(g),
+            Side::Left => crate::types::mirror_point(g),
         }
     }
     /// Distance between the two glenohumeral centres, m.
@@ -428,7 +394,7 @@ pub fn arms_urdf(params: &ArmModelParams) -> Result<String, String> {
     );
     let _ = writeln!(w, "  <link name=\"thorax\">{}</link>", inertial(&th));
     for side in [Side::Right, Side::Left] {
-        let sx = suffix(side);
+        let sx = side.suffix();
         for (i, base) in ARM_JOINTS.iter().enumerate() {
             let (parent, child) = JOINT_LINKS[i];
             let parent = if parent == "thorax" { parent.to_string() } else { format!("{parent}{sx}") };
@@ -440,7 +406,7 @@ pub fn arms_urdf(params: &ArmModelParams) -> Result<String, String> {
             };
             let axis = match side {
                 Side::Right => AXES_R[i],
-                Side::Left => mirror_axis(AXES_R[i]),
+                Side::Left => crate::types::mirror_axis(AXES_R[i]),
             };
             let (mut lo, hi) = LIMITS_DEG[i];
             if i == 1 {
@@ -534,8 +500,8 @@ pub fn marker_set() -> Vec<(String, String)> {
         THORAX_LANDMARKS_REF_M.iter().map(|(n, _)| (n.to_string(), "thorax".to_string())).collect();
     for side in [Side::Right, Side::Left] {
         for (m, link) in SIDE_MARKERS {
-            let link = if link == "thorax" { link.to_string() } else { format!("{link}{}", suffix(side)) };
-            v.push((format!("{}{m}", prefix(side)), link));
+            let link = if link == "thorax" { link.to_string() } else { format!("{link}{}", side.suffix()) };
+            v.push((format!("{}{m}", side.prefix()), link));
         }
     }
     v
@@ -571,8 +537,8 @@ pub fn default_marker(params: &ArmModelParams, name: &str) -> Option<MarkerDef> 
         return mk("thorax".into(), p.map(|c| c * k), params.landmark_weight);
     }
     let (side, base) = split_side(name)?;
-    let s = lateral_sign(side);
-    let sx = suffix(side);
+    let s = side.lateral_sign();
+    let sx = side.suffix();
     let (lu, lf, lh) = (params.upper_arm().length_m, params.forearm().length_m, params.hand().length_m);
     let lw = params.landmark_weight;
     let cw = params.cluster_weight;
@@ -618,9 +584,9 @@ pub fn link_names() -> Vec<String> {
     let mut v = vec!["world".to_string(), "thorax".to_string()];
     for side in [Side::Right, Side::Left] {
         for (_, child) in JOINT_LINKS {
-            v.push(format!("{child}{}", suffix(side)));
+            v.push(format!("{child}{}", side.suffix()));
         }
-        v.push(format!("grip{}", suffix(side)));
+        v.push(format!("grip{}", side.suffix()));
     }
     v
 }
@@ -790,7 +756,7 @@ mod tests {
             assert!((total - want_total).abs() < 1e-15);
             let rth = Matrix3::from_fn(|i, j| p.thorax_rotation[i][j]);
             for side in [Side::Right, Side::Left] {
-                let sx = suffix(side);
+                let sx = side.suffix();
                 let sh = poses[&format!("humerus_plane{sx}")].1;
                 let grip = poses[&format!("grip{sx}")].1;
                 let d = grip - sh;

@@ -30,7 +30,7 @@
 //! differ by under 7 % (hand: 20 %), so the choice matters little. The product terms
 //! are zero: the segment axes are taken as principal.
 
-use crate::config::Sex;
+use crate::types::Sex;
 
 /// Mean stature of de Leva's male sample, m.
 pub const MEAN_STATURE_MALE_M: f64 = 1.741;

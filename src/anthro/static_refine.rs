@@ -45,9 +45,9 @@
 //! assumption); a marker whose offset cannot be measured keeps its default placement
 //! ([`super::arm_urdf::default_marker`]). Each fallback is written to the notes.
 
-use super::arm_urdf::{self, ArmModelParams, MarkerDef, MarkerOffsets, lateral_sign, prefix, suffix};
+use super::arm_urdf::{self, ArmModelParams, MarkerDef, MarkerOffsets};
 use super::deleva::{self, Segment};
-use crate::config::Side;
+use crate::types::Side;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::BTreeMap;
 
@@ -251,7 +251,7 @@ pub fn refine(
     };
     let mut centres = Vec::new();
     for side in [Side::Right, Side::Left] {
-        let px = prefix(side);
+        let px = side.prefix();
         let g = |n: &str| get(markers, &format!("{px}{n}"));
         let ac = g("AC");
         let gh = match (thorax, ac) {
@@ -337,7 +337,7 @@ pub fn refine(
     }
     for (side, c) in &centres {
         let side = *side;
-        let (px, sx, s) = (prefix(side), suffix(side), lateral_sign(side));
+        let (px, sx, s) = (side.prefix(), side.suffix(), side.lateral_sign());
         let g = |n: &str| get(markers, &format!("{px}{n}"));
         let rel = |r: &M3, p: Option<V3>, o: Option<V3>| Some(r.transpose() * (p? - o?));
         // Relative to a joint centre placed at (0, -len, 0) in the link.
@@ -419,7 +419,7 @@ mod tests {
     use super::super::arm_urdf::test_fk::{fk, point, rpy};
     use super::super::arm_urdf::{arms_urdf, default_markers, marker_set};
     use super::*;
-    use crate::config::Sex;
+    use crate::types::Sex;
 
     /// Markers of a known model at posture `q` (joint name → rad).
     fn synth_markers(truth: &ArmModelParams, q: &[(&str, f64)]) -> StaticMarkers {

@@ -47,7 +47,7 @@
 //! mirror image of the measured hand's load: [`HandLoad::mirrored`], force (fx, fy, −fz),
 //! moment (−mx, −my, mz) in world axes (the grip point is mirrored with the lever).
 
-use crate::config::Side;
+use crate::types::Side;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -109,9 +109,7 @@ impl HandLoad {
     /// The mirror image in the sagittal plane (world Z → −Z): force (fx, fy, −fz) N, moment
     /// (−mx, −my, mz) N·m (a pseudovector). The other hand's load under symmetric propulsion.
     pub fn mirrored(&self) -> HandLoad {
-        let [fx, fy, fz] = self.force;
-        let [mx, my, mz] = self.moment;
-        HandLoad { force: [fx, fy, -fz], moment: [-mx, -my, mz] }
+        HandLoad { force: crate::types::mirror_point(self.force), moment: crate::types::mirror_axis(self.moment) }
     }
 }
 

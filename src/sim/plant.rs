@@ -143,7 +143,7 @@ pub struct PlantParams {
 
 impl Default for PlantParams {
     fn default() -> Self {
-        let arm = ArmModelParams::new(crate::config::Sex::Male, 1.710, 57.6);
+        let arm = ArmModelParams::new(crate::types::Sex::Male, 1.710, 57.6);
         PlantParams::for_subject(&arm, 0.375)
     }
 }

@@ -167,7 +167,7 @@ pub fn simulate(
 /// pivot; levers of `lever_length_m`. Returns the two-arm model (ISB gravity) and the plant
 /// parameters ([`PlantParams::for_subject`]).
 pub fn sample_seating(height_m: f64, mass_kg: f64, lever_length_m: f64) -> Result<(Model, PlantParams), String> {
-    let mut p = ArmModelParams::new(crate::config::Sex::Male, height_m, mass_kg);
+    let mut p = ArmModelParams::new(crate::types::Sex::Male, height_m, mass_kg);
     crate::synth::seat_subject(&mut p);
     let mut model =
         crate::model::urdf::load_str(&arm_urdf::arms_urdf(&p)?, "seating.urdf").map_err(|e| e.to_string())?;

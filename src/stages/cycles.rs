@@ -37,13 +37,14 @@
 //!   "all"`): cycle counts, drop counts, `mean_<metric>` and `sd_<metric>` (sample SD).
 
 use super::{Outputs, Plan, Stage, StageCtx, StageError, preprocess};
-use crate::config::{Interface, Side, Trial, TrialKind};
+use crate::config::{Trial, TrialKind};
 use crate::cycles::lever::{LeverRule, lever_cycles};
 use crate::cycles::stats::{self, CycleSignals, CycleStats, StatsGroup};
 use crate::cycles::{Cycle, CycleRule, KinematicRule, contact_trace, detect_cycles, handrim_contacts, remove_offsets};
 use crate::parquet_io::read_header;
 use crate::series::{Samples, TimeSeries};
 use crate::tables::Table;
+use crate::types::{Interface, Side};
 use polars::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::json;

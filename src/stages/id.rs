@@ -33,12 +33,13 @@
 //! (load source per side, NaN frames, per-joint torque range).
 
 use super::{Outputs, Plan, Stage, StageCtx, StageError, model, preprocess};
-use crate::config::{Side, Subject, Trial, TrialKind};
+use crate::config::{Subject, Trial, TrialKind};
 use crate::dynamics::{Data, ExternalWrench, rnea::rnea};
 use crate::kinetics::derivatives::{DerivativeMethod, differentiate};
 use crate::kinetics::lever_load::{HandLoad, LeftSensorFrame, LeverGeometry, hand_load};
 use crate::model::{GRAVITY_ISB, Model};
 use crate::series::{Channel, ChannelKind, Event, Samples, TimeSeries};
+use crate::types::Side;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use serde_json::json;

@@ -409,8 +409,8 @@ impl Stage for ModelStage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Sex;
     use crate::series::Channel;
+    use crate::types::Sex;
 
     fn subject(trials: Vec<Trial>) -> Subject {
         Subject {
@@ -428,7 +428,7 @@ mod tests {
         Trial {
             name: name.into(),
             kind: TrialKind::Static,
-            interface: crate::config::Interface::Lever,
+            interface: crate::types::Interface::Lever,
             markers: Some("raw/S09/static.c3d".into()),
             forces: None,
             force_side: None,

@@ -54,11 +54,12 @@
 //! length and its source, the joints whose simulated torque range leaves the envelope).
 
 use super::{Outputs, Plan, Stage, StageCtx, StageError, cycles, envelopes, ik, preprocess};
-use crate::config::{Interface, Side, Trial};
+use crate::config::Trial;
 use crate::cycles::lever::{LeverRule, lever_cycles};
 use crate::cycles::stats::normalise_inclusive;
 use crate::series::{Samples, TimeSeries};
 use crate::tables::{Table, mean_sd};
+use crate::types::{Interface, Side};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::path::{Path, PathBuf};

@@ -8,9 +8,9 @@
 //! inverse dynamics (derivatives, load transformation, model) from IK errors.
 
 use crate::util::{pipeline, scratch, text};
-use propel::config::Side;
 use propel::series::{Channel, ChannelKind, Samples, TimeSeries};
 use propel::stages::id::{IdConfig, inverse_dynamics, load_model};
+use propel::types::Side;
 use std::path::Path;
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -170,7 +170,7 @@ fn trial_without_forces_gets_torques_without_external_load() {
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("static.truth.json")).unwrap()).unwrap();
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
     let mut p =
-        ArmModelParams::new(propel::config::Sex::Male, f(&t["subject"]["height_m"]), f(&t["subject"]["mass_kg"]));
+        ArmModelParams::new(propel::types::Sex::Male, f(&t["subject"]["height_m"]), f(&t["subject"]["mass_kg"]));
     let th = &t["model"]["thorax_position_m"];
     p.thorax_position_m = [f(&th[0]), f(&th[1]), f(&th[2])];
     let d = scratch("id-stage-noforce");

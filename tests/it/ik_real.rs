@@ -13,13 +13,13 @@
 use crate::util::shared_dir;
 use nalgebra::Vector3;
 use propel::anthro::arm_urdf::{ArmModelParams, MarkerDef, MarkerOffsets, arms_markers_toml, arms_urdf};
-use propel::config::{Sex, Side};
 use propel::ik::thorax::{ISB_THORAX_MARKERS, THORAX_FRAME, to_thorax_frame};
 use propel::ik::trial::{IkTotals, map_markers, solve_series};
 use propel::ik::{IkOptions, IkSolver};
 use propel::model::Model;
 use propel::readers::{ReadOptions, read_path};
 use propel::series::{Samples, TimeSeries};
+use propel::types::{Sex, Side};
 use std::collections::BTreeMap;
 
 type V3 = Vector3<f64>;

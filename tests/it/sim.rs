@@ -2,9 +2,9 @@
 
 use nalgebra::Vector3;
 use propel::anthro::arm_urdf::{self, ArmModelParams, MarkerOffsets};
-use propel::config::Sex;
 use propel::sim::controller::{Controller, LeverSense, PhaseSwitch};
 use propel::sim::plant::{Plant, PlantParams};
+use propel::types::Sex;
 
 /// The sample's seating (src/synth.rs) and its two-arm model with the marker set.
 fn setup() -> (propel::model::Model, PlantParams) {

@@ -94,7 +94,7 @@ fn truth_joint_angles_put_the_grips_on_the_handles() {
         let t = json(&dir.join("static.truth.json"));
         let f = |v: &serde_json::Value| v.as_f64().unwrap();
         let mut p =
-            ArmModelParams::new(propel::config::Sex::Male, f(&t["subject"]["height_m"]), f(&t["subject"]["mass_kg"]));
+            ArmModelParams::new(propel::types::Sex::Male, f(&t["subject"]["height_m"]), f(&t["subject"]["mass_kg"]));
         let th = &t["model"]["thorax_position_m"];
         p.thorax_position_m = [f(&th[0]), f(&th[1]), f(&th[2])];
         let model = propel::model::urdf::load_str(&arms_urdf(&p).unwrap(), "m.urdf").unwrap();
