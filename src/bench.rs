@@ -154,7 +154,7 @@ pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, String> {
 fn compute_per_frame(dir: &Path) -> Result<String, String> {
     let cfg = crate::config::Config::load(&dir.join("pipeline.toml")).map_err(|e| e.to_string())?;
     let d = dir.join("derived/S01");
-    let model = crate::stages::id::load_model(&d.join("model/model.urdf")).map_err(|e| e.to_string())?;
+    let model = crate::model::urdf::load_isb_model(&d.join("model/model.urdf")).map_err(|e| e.to_string())?;
     let pre =
         crate::parquet_io::read_timeseries(&d.join("preprocess/propulsion.parquet")).map_err(|e| e.to_string())?;
     let ik = crate::parquet_io::read_timeseries(&d.join("ik/propulsion.parquet")).map_err(|e| e.to_string())?;

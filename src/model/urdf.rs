@@ -114,6 +114,15 @@ pub fn load_file(path: &Path) -> Result<Model, UrdfError> {
     Ok(model)
 }
 
+/// Loads one of propel's own subject models (the model stage's URDF and its marker sidecar) with
+/// gravity set to [`super::GRAVITY_ISB`] (0, −9.81, 0) m/s²: propel's models are ISB (Y up), so
+/// their gravity is fixed whatever the file's loader default.
+pub fn load_isb_model(path: &Path) -> Result<Model, UrdfError> {
+    let mut m = load_file(path)?;
+    m.set_gravity(nalgebra::Vector3::from(super::GRAVITY_ISB));
+    Ok(m)
+}
+
 /// Builds a model from URDF text; `file` names the source in errors.
 pub fn load_str(text: &str, file: &str) -> Result<Model, UrdfError> {
     let robot =

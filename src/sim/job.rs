@@ -60,7 +60,7 @@ pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: 
             sub.id
         ));
     }
-    let model = crate::stages::id::load_model(&urdf).map_err(|e| e.to_string())?;
+    let model = crate::model::urdf::load_isb_model(&urdf).map_err(|e| e.to_string())?;
     let plant_params = subject_plant(cfg, sub, &model, &[(&file.plant, format!("{} [plant]", params_path.display()))])?;
     let mut plant = Plant::new(&model, plant_params.clone())?;
     let (ctrl_params, mut state) = match file.controller {

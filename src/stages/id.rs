@@ -37,7 +37,7 @@ use crate::config::{Subject, Trial, TrialKind};
 use crate::dynamics::{Data, ExternalWrench, rnea::rnea};
 use crate::kinetics::derivatives::{DerivativeMethod, differentiate};
 use crate::kinetics::lever_load::{HandLoad, LeftSensorFrame, LeverGeometry, hand_load};
-use crate::model::{GRAVITY_ISB, Model};
+use crate::model::Model;
 use crate::series::{Channel, ChannelKind, Event, Samples, TimeSeries};
 use crate::types::Side;
 use nalgebra::Vector3;
@@ -179,14 +179,6 @@ fn sfx(s: Side) -> &'static str {
     }
 }
 
-/// Loads a subject model for inverse dynamics: the URDF (and its marker sidecar when present)
-/// with gravity set to [`GRAVITY_ISB`] (0, −9.81, 0) m/s², propel's models being ISB (Y up).
-pub fn load_model(urdf: &Path) -> Result<Model, StageError> {
-    let mut m = crate::model::urdf::load_file(urdf).map_err(|e| StageError::new(e.to_string()))?;
-    m.set_gravity(Vector3::from(GRAVITY_ISB));
-    Ok(m)
-}
-
 fn scalar<'a>(ts: &'a TimeSeries, name: &str, what: &str) -> Result<&'a [f64], StageError> {
     match ts.channel(name).map(|c| &c.samples) {
         Some(Samples::Scalar(v)) if v.len() == ts.len => Ok(v),
@@ -281,7 +273,7 @@ fn minmax(v: &[f64]) -> (Option<f64>, Option<f64>, usize) {
 
 /// Inverse dynamics of one trial.
 ///
-/// * `model`: the subject's model, gravity as it should act (see [`load_model`]); it must have
+/// * `model`: the subject's model, gravity as it should act (see [`crate::model::urdf::load_isb_model`]); it must have
 ///   the grip frames [`GRIP_FRAMES`] of every hand that gets a load.
 /// * `q`: joint angles, one scalar channel `q.<joint>` (rad) per model joint, NaN = missing;
 ///   its time base (rate, start, length) is the output's.
@@ -588,7 +580,8 @@ impl Stage for IdStage {
     }
     fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
         let cfg = &ctx.cfg.id;
-        let model = load_model(&model::urdf_path(ctx))?;
+        let model =
+            crate::model::urdf::load_isb_model(&model::urdf_path(ctx)).map_err(|e| StageError::new(e.to_string()))?;
         let (mut trials, mut frames, mut nan) = (0usize, 0usize, 0usize);
         for t in id_trials(ctx.subject) {
             let loads = if uses_loads(t, cfg) { Some(preprocess::output_path(ctx, &t.name)) } else { None };
@@ -740,6 +733,7 @@ fn count_nan_rows(ts: &TimeSeries) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::GRAVITY_ISB;
     use std::f64::consts::PI;
 
     /// Two one-joint "arms" on a fixed base (ISB: Y up), each a point mass m at distance l
@@ -988,7 +982,7 @@ handle_distance_m = 0.37
         let urdf = model::urdf_path(&ctx);
         std::fs::create_dir_all(urdf.parent().unwrap()).unwrap();
         std::fs::write(&urdf, two_pendulums_urdf(1.0, 0.3)).unwrap();
-        assert_eq!(load_model(&urdf).unwrap().gravity(), Vector3::from(GRAVITY_ISB));
+        assert_eq!(crate::model::urdf::load_isb_model(&urdf).unwrap().gravity(), Vector3::from(GRAVITY_ISB));
         for t in ["push", "free"] {
             let p = ik_path(&ctx, t);
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();

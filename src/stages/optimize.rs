@@ -175,7 +175,7 @@ pub fn setup(
     model_urdf: &Path,
     plant_overrides: &[(&toml::Table, String)],
 ) -> Result<Setup, StageError> {
-    let model = super::id::load_model(model_urdf).map_err(err)?;
+    let model = crate::model::urdf::load_isb_model(model_urdf).map_err(err)?;
     let plant = crate::sim::job::subject_plant(cfg, sub, &model, plant_overrides).map_err(err)?;
     setup_with_plant(cfg, Some(&sub.id), model, plant)
 }

@@ -44,7 +44,7 @@ fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]
 pub(super) fn build(ctx: &StageCtx, rate_hz: f64) -> Result<(Vec<u8>, Counts), StageError> {
     let read =
         |p: &std::path::Path| crate::parquet_io::read_timeseries(p).map_err(|e| err(format!("{}: {e}", p.display())));
-    let model = crate::stages::id::load_model(&crate::stages::model::urdf_path(ctx))?;
+    let model = crate::model::urdf::load_isb_model(&crate::stages::model::urdf_path(ctx)).map_err(err)?;
     let params = crate::sim::job::subject_plant(ctx.cfg, ctx.subject, &model, &[]).map_err(err)?;
     let plant = Plant::new(&model, params).map_err(err)?;
     let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
