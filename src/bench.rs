@@ -10,7 +10,7 @@
 //!   ingest, preprocess and model untimed and `ik`, `id` each in a child process: wall time,
 //!   frames/s, µs per frame and peak RSS.
 
-use crate::readers::c3d::{C3dWriteSpec, C3dWriter};
+use crate::readers::c3d::{C3dWriteError, C3dWriteSpec, C3dWriter};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
@@ -30,7 +30,8 @@ pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, se
     let labels: Vec<String> = (0..markers).map(|i| format!("M{i:02}")).collect();
     let spec = C3dWriteSpec::new(labels, rate, n);
     let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec)?;
+    let c3d_err = |e: C3dWriteError| format!("{}: {e}", path.display());
+    let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec).map_err(c3d_err)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut gap_left = vec![0usize; markers];
     let mut frame = vec![[0.0f64; 3]; markers];
@@ -53,9 +54,9 @@ pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, se
                 200.0 + 5.0 * k as f64 + rng.random_range(-0.5..0.5),
             ];
         }
-        w.write_frame(&frame, &[])?;
+        w.write_frame(&frame, &[]).map_err(c3d_err)?;
     }
-    let mut out = w.finish()?;
+    let mut out = w.finish().map_err(c3d_err)?;
     out.flush().map_err(|e| e.to_string())?;
     Ok(n)
 }
@@ -210,17 +211,18 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
         .map(|e| crate::readers::c3d::C3dEvent { context: None, label: e.name.clone(), time_s: e.time_s })
         .collect();
     let file = std::fs::File::create(&c3d).map_err(|e| format!("{}: {e}", c3d.display()))?;
-    let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec)?;
+    let c3d_err = |e: C3dWriteError| format!("{}: {e}", c3d.display());
+    let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec).map_err(c3d_err)?;
     let mut frame = vec![[0.0; 3]; pts.len()];
     for _ in 0..repeats {
         for i in 0..ts.len {
             for (k, p) in pts.iter().enumerate() {
                 frame[k] = p[i].map(|v| v * 1000.0);
             }
-            w.write_frame(&frame, &[])?;
+            w.write_frame(&frame, &[]).map_err(c3d_err)?;
         }
     }
-    w.finish()?.flush().map_err(|e| e.to_string())?;
+    w.finish().map_err(c3d_err)?.flush().map_err(|e| e.to_string())?;
     let csv = raw.join("propulsion_lever.csv");
     let bytes = std::fs::read(&csv).map_err(|e| format!("{}: {e}", csv.display()))?;
     let one = crate::readers::lever_force::parse(&bytes, &csv.display().to_string()).map_err(|e| e.to_string())?;

@@ -290,15 +290,18 @@ fn strip_quotes(s: &str) -> &str {
 }
 
 /// Splits `name[unit]` into (name, Some(unit)), or (name, None) without brackets.
-fn name_unit(cell: &str) -> Result<(String, Option<String>), String> {
+/// Errors (in `file` at `at`): a '[' without ']', or text after the unit.
+fn name_unit(cell: &str, file: &str, at: &str) -> Result<(String, Option<String>), ReadError> {
     let c = strip_quotes(cell);
     match c.find('[') {
         None => Ok((c.to_string(), None)),
         Some(i) => {
             let rest = &c[i + 1..];
-            let Some(j) = rest.find(']') else { return Err(format!("{c:?}: '[' without ']'")) };
+            let Some(j) = rest.find(']') else {
+                return Err(ReadError::new(file, at, format!("{c:?}: '[' without ']'")));
+            };
             if !rest[j + 1..].trim().is_empty() {
-                return Err(format!("{c:?}: text after the unit"));
+                return Err(ReadError::new(file, at, format!("{c:?}: text after the unit")));
             }
             Ok((c[..i].trim().to_string(), Some(rest[..j].trim().to_string())))
         }
@@ -380,7 +383,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<LeverForce, ReadError> {
                 let mut seen: Vec<Col> = Vec::new();
                 for (ci, cell) in cells.iter().enumerate() {
                     let at = format!("line {n}, column {}", ci + 1);
-                    let (name, unit) = name_unit(cell).map_err(|e| ReadError::new(file, at.clone(), e))?;
+                    let (name, unit) = name_unit(cell, file, &at)?;
                     let col = match name.to_ascii_lowercase().as_str() {
                         "time" => Col::Time,
                         "fx" => Col::F(0),

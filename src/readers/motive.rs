@@ -197,7 +197,8 @@ fn line_endings(text: &str) -> String {
 }
 
 /// Splits one CSV line on commas, honouring double quotes (`""` inside quotes is a quote).
-fn split_csv(line: &str) -> Result<Vec<String>, String> {
+/// Errors (in `file`, at line `line_no`): an unterminated double quote.
+fn split_csv(line: &str, file: &str, line_no: usize) -> Result<Vec<String>, ReadError> {
     if !line.contains('"') {
         return Ok(line.split(',').map(str::to_string).collect());
     }
@@ -231,7 +232,7 @@ fn split_csv(line: &str) -> Result<Vec<String>, String> {
         at_field_start = false;
     }
     if in_quotes {
-        return Err("unterminated double quote".into());
+        return Err(ReadError::new(file, format!("line {line_no}"), "unterminated double quote"));
     }
     out.push(cur);
     Ok(out)
@@ -261,7 +262,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Motive, ReadError> {
     let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
     let text = String::from_utf8_lossy(bytes);
     let lines = split_lines(&text);
-    let split = |n: usize, l: &str| split_csv(l).map_err(|e| ReadError::new(file, format!("line {n}"), e));
+    let split = |n: usize, l: &str| split_csv(l, file, n);
     let mut it = lines.iter().peekable();
 
     // Line 1: key,value pairs.

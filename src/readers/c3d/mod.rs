@@ -91,7 +91,7 @@ pub use metadata::{C3d, C3dEvent, ForcePlatformInfo};
 pub use parameters::{Group, ParamValues, Parameter};
 pub use recording::{into_recording, to_recording};
 pub use stream::{C3dStream, ReadSeek};
-pub use writer::{C3dWriteSpec, C3dWriter, write_c3d};
+pub use writer::{C3dWriteError, C3dWriteSpec, C3dWriter, write_c3d};
 
 use crate::readers::ReadError;
 use crate::series::{AxisMap, Recording};

@@ -1,12 +1,41 @@
 //! The streaming writer: Intel, float-storage C3D files written frame by frame
 //! (header, parameter section at block 2 with the POINT, ANALOG, EVENT, TRIAL,
 //! FORCE_PLATFORM and MANUFACTURER groups, then the data), and [`write_c3d`] for a
-//! whole file in memory.
+//! whole file in memory. Errors are [`C3dWriteError`]s.
 
 use super::bytes::Processor;
 use super::metadata::C3dEvent;
 use super::{BLOCK, C3D_KEY, KEY_12345};
 use std::io::Write;
+
+/// Why a C3D file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum C3dWriteError {
+    /// The spec asks for more than the C3D format (or this writer) holds: the message
+    /// names the value and the limit (e.g. "70000 points; at most 65535 fit the header").
+    #[error("{0}")]
+    Spec(String),
+    /// A frame given to [`C3dWriter::write_frame`] has the wrong number of points or
+    /// analog values (`frame` is 0-based: the number of frames written before it).
+    #[error("frame {frame}: {given} {what} given, {expected} expected")]
+    FrameShape { frame: usize, what: &'static str, given: usize, expected: usize },
+    /// [`C3dWriter::write_frame`] called after the announced number of frames.
+    #[error("more than the {announced} frames announced")]
+    TooManyFrames { announced: usize },
+    /// [`C3dWriter::finish`] called before all announced frames were written.
+    #[error("{written} frames written, {announced} announced")]
+    MissingFrames { written: usize, announced: usize },
+    /// The sample vectors given to [`write_c3d`] do not match the spec.
+    #[error("{what} must be {vectors} vectors of {len} {unit}")]
+    DataShape { what: &'static str, vectors: usize, len: usize, unit: &'static str },
+    /// The output failed while writing `part` ("the header", "frame 12", ...).
+    #[error("cannot write {part}: {source}")]
+    Io {
+        part: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
 
 /// What to write: an Intel, float-storage C3D file with points (and optionally
 /// analog channels and EVENT-group events).
@@ -74,10 +103,10 @@ fn ascii(s: &str) -> Vec<u8> {
 }
 
 /// Encodes one parameter record (Intel byte order). `offset` points to the next record.
-fn encode_param(p: &WParam) -> Result<Vec<u8>, String> {
+fn encode_param(p: &WParam) -> Result<Vec<u8>, C3dWriteError> {
     let name = ascii(&p.name.to_ascii_uppercase());
     if name.is_empty() || name.len() > 127 {
-        return Err(format!("parameter name '{}' must be 1-127 characters", p.name));
+        return Err(C3dWriteError::Spec(format!("parameter name '{}' must be 1-127 characters", p.name)));
     }
     let (ty, dims, data): (i8, Vec<usize>, Vec<u8>) = match &p.value {
         WValue::Str(s) => {
@@ -98,13 +127,16 @@ fn encode_param(p: &WParam) -> Result<Vec<u8>, String> {
         WValue::Float(v, dims) => (4, dims.clone(), v.iter().flat_map(|x| x.to_le_bytes()).collect()),
     };
     if dims.len() > 7 || dims.iter().any(|&d| d > 255) {
-        return Err(format!("parameter {}: dimensions {dims:?} exceed the C3D limits (7 dims of <= 255)", p.name));
+        return Err(C3dWriteError::Spec(format!(
+            "parameter {}: dimensions {dims:?} exceed the C3D limits (7 dims of <= 255)",
+            p.name
+        )));
     }
     let desc = ascii(&p.description);
     let desc = &desc[..desc.len().min(255)];
     let offset = 2 + 1 + 1 + dims.len() + data.len() + 1 + desc.len();
-    let offset =
-        i16::try_from(offset).map_err(|_| format!("parameter {}: record of {offset} bytes is too long", p.name))?;
+    let offset = i16::try_from(offset)
+        .map_err(|_| C3dWriteError::Spec(format!("parameter {}: record of {offset} bytes is too long", p.name)))?;
     let mut out = Vec::with_capacity(name.len() + 4 + usize::try_from(offset).unwrap_or(0));
     out.push(name.len() as u8);
     out.push(p.group);
@@ -164,36 +196,38 @@ pub struct C3dWriter<W: Write> {
 impl<W: Write> C3dWriter<W> {
     /// Writes the header and the parameter section (rates in Hz; coordinates are later
     /// written in `spec.point_units`). Errors name the limit that the spec exceeds.
-    pub fn new(mut out: W, spec: &C3dWriteSpec) -> Result<Self, String> {
+    pub fn new(mut out: W, spec: &C3dWriteSpec) -> Result<Self, C3dWriteError> {
         let n_points = spec.point_labels.len();
         let n_analog = spec.analog_labels.len();
         let spf = if n_analog > 0 { spec.analog_samples_per_frame } else { 0 };
         if !(spec.point_rate.is_finite() && spec.point_rate > 0.0) {
-            return Err(format!("point rate {} must be a positive number of Hz", spec.point_rate));
+            return Err(C3dWriteError::Spec(format!("point rate {} must be a positive number of Hz", spec.point_rate)));
         }
         if n_points > u16::MAX as usize {
-            return Err(format!("{n_points} points; at most 65535 fit the header"));
+            return Err(C3dWriteError::Spec(format!("{n_points} points; at most 65535 fit the header")));
         }
         if n_analog > 255 {
-            return Err(format!("{n_analog} analog channels; this writer supports at most 255"));
+            return Err(C3dWriteError::Spec(format!("{n_analog} analog channels; this writer supports at most 255")));
         }
         if n_analog > 0 && spf == 0 {
-            return Err("analog channels need at least 1 sample per frame".into());
+            return Err(C3dWriteError::Spec("analog channels need at least 1 sample per frame".into()));
         }
         let analog_words = n_analog * spf;
         if analog_words > u16::MAX as usize || spf > u16::MAX as usize {
-            return Err(format!("{n_analog} channels x {spf} samples per frame do not fit header word 3"));
+            return Err(C3dWriteError::Spec(format!(
+                "{n_analog} channels x {spf} samples per frame do not fit header word 3"
+            )));
         }
         if spec.events.len() > 255 {
-            return Err(format!("{} events; at most 255 fit EVENT:LABELS", spec.events.len()));
+            return Err(C3dWriteError::Spec(format!("{} events; at most 255 fit EVENT:LABELS", spec.events.len())));
         }
         let first = spec.first_frame;
         if first == 0 || first > u32::from(u16::MAX) {
-            return Err(format!("first frame {first} must be 1-65535"));
+            return Err(C3dWriteError::Spec(format!("first frame {first} must be 1-65535")));
         }
         let last = u64::from(first) + spec.n_frames as u64 - 1;
         if last > u64::from(u32::MAX) {
-            return Err(format!("{} frames do not fit 32-bit frame numbers", spec.n_frames));
+            return Err(C3dWriteError::Spec(format!("{} frames do not fit 32-bit frame numbers", spec.n_frames)));
         }
         let last = last as u32;
         let header_last = last.min(u32::from(u16::MAX)) as u16;
@@ -285,11 +319,11 @@ impl<W: Write> C3dWriter<W> {
         let section = 4 + body.len();
         let nblocks = section.div_ceil(BLOCK);
         if nblocks > 255 {
-            return Err(format!("parameter section of {section} bytes exceeds 255 blocks"));
+            return Err(C3dWriteError::Spec(format!("parameter section of {section} bytes exceeds 255 blocks")));
         }
         let data_block = 2 + nblocks;
         if data_block > i16::MAX as usize {
-            return Err("data start block does not fit".into());
+            return Err(C3dWriteError::Spec("data start block does not fit".into()));
         }
         if let Some(at) = data_start_at {
             body[at..at + 2].copy_from_slice(&(data_block as i16).to_le_bytes());
@@ -323,8 +357,9 @@ impl<W: Write> C3dWriter<W> {
         section_bytes.extend([1u8, C3D_KEY, nblocks as u8, Processor::Intel.byte()]);
         section_bytes.extend(body);
         section_bytes.resize(nblocks * BLOCK, 0);
-        out.write_all(&h).map_err(|e| e.to_string())?;
-        out.write_all(&section_bytes).map_err(|e| e.to_string())?;
+        out.write_all(&h).map_err(|source| C3dWriteError::Io { part: "the header".into(), source })?;
+        out.write_all(&section_bytes)
+            .map_err(|source| C3dWriteError::Io { part: "the parameter section".into(), source })?;
         Ok(C3dWriter {
             out,
             n_points,
@@ -341,20 +376,25 @@ impl<W: Write> C3dWriter<W> {
     /// coordinate marks the sample invalid: written as zeros with residual -1) and
     /// `analog` (samples per frame x channels values, sub-sample after sub-sample,
     /// channels in order).
-    pub fn write_frame(&mut self, points: &[[f64; 3]], analog: &[f64]) -> Result<(), String> {
+    pub fn write_frame(&mut self, points: &[[f64; 3]], analog: &[f64]) -> Result<(), C3dWriteError> {
         if points.len() != self.n_points {
-            return Err(format!("frame {}: {} points given, {} expected", self.written, points.len(), self.n_points));
+            return Err(C3dWriteError::FrameShape {
+                frame: self.written,
+                what: "points",
+                given: points.len(),
+                expected: self.n_points,
+            });
         }
         if analog.len() != self.n_analog * self.spf {
-            return Err(format!(
-                "frame {}: {} analog values given, {} expected",
-                self.written,
-                analog.len(),
-                self.n_analog * self.spf
-            ));
+            return Err(C3dWriteError::FrameShape {
+                frame: self.written,
+                what: "analog values",
+                given: analog.len(),
+                expected: self.n_analog * self.spf,
+            });
         }
         if self.written >= self.n_frames {
-            return Err(format!("more than the {} frames announced", self.n_frames));
+            return Err(C3dWriteError::TooManyFrames { announced: self.n_frames });
         }
         self.buf.clear();
         for p in points {
@@ -372,7 +412,9 @@ impl<W: Write> C3dWriter<W> {
         for &a in analog {
             self.buf.extend((a as f32).to_le_bytes());
         }
-        self.out.write_all(&self.buf).map_err(|e| e.to_string())?;
+        self.out
+            .write_all(&self.buf)
+            .map_err(|source| C3dWriteError::Io { part: format!("frame {}", self.written), source })?;
         self.written += 1;
         self.data_bytes += self.buf.len() as u64;
         Ok(())
@@ -380,15 +422,17 @@ impl<W: Write> C3dWriter<W> {
 
     /// Checks that all frames were written, pads the data to whole blocks and
     /// returns the output.
-    pub fn finish(mut self) -> Result<W, String> {
+    pub fn finish(mut self) -> Result<W, C3dWriteError> {
         if self.written != self.n_frames {
-            return Err(format!("{} frames written, {} announced", self.written, self.n_frames));
+            return Err(C3dWriteError::MissingFrames { written: self.written, announced: self.n_frames });
         }
         let rem = (self.data_bytes % BLOCK as u64) as usize;
         if rem != 0 {
-            self.out.write_all(&vec![0u8; BLOCK - rem]).map_err(|e| e.to_string())?;
+            self.out
+                .write_all(&vec![0u8; BLOCK - rem])
+                .map_err(|source| C3dWriteError::Io { part: "the padding of the last block".into(), source })?;
         }
-        self.out.flush().map_err(|e| e.to_string())?;
+        self.out.flush().map_err(|source| C3dWriteError::Io { part: "the end of the file (flush)".into(), source })?;
         Ok(self.out)
     }
 }
@@ -396,13 +440,23 @@ impl<W: Write> C3dWriter<W> {
 /// Writes a whole file in memory. `points` holds one vector per point (n_frames
 /// samples, source units, non-finite = invalid); `analog` one vector per channel
 /// (n_frames x samples per frame values).
-pub fn write_c3d(spec: &C3dWriteSpec, points: &[Vec<[f64; 3]>], analog: &[Vec<f64>]) -> Result<Vec<u8>, String> {
+pub fn write_c3d(spec: &C3dWriteSpec, points: &[Vec<[f64; 3]>], analog: &[Vec<f64>]) -> Result<Vec<u8>, C3dWriteError> {
     if points.len() != spec.point_labels.len() || points.iter().any(|p| p.len() != spec.n_frames) {
-        return Err(format!("points must be {} vectors of {} frames", spec.point_labels.len(), spec.n_frames));
+        return Err(C3dWriteError::DataShape {
+            what: "points",
+            vectors: spec.point_labels.len(),
+            len: spec.n_frames,
+            unit: "frames",
+        });
     }
     let spf = if spec.analog_labels.is_empty() { 0 } else { spec.analog_samples_per_frame };
     if analog.len() != spec.analog_labels.len() || analog.iter().any(|a| a.len() != spec.n_frames * spf) {
-        return Err(format!("analog must be {} vectors of {} samples", spec.analog_labels.len(), spec.n_frames * spf));
+        return Err(C3dWriteError::DataShape {
+            what: "analog",
+            vectors: spec.analog_labels.len(),
+            len: spec.n_frames * spf,
+            unit: "samples",
+        });
     }
     let mut w = C3dWriter::new(Vec::new(), spec)?;
     let mut frame_points = vec![[0.0; 3]; points.len()];
