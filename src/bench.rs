@@ -247,15 +247,15 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
 /// simulation, 7 repeats from the same start: RESULT line `sim_step` (ns, median and min).
 pub fn bench_sim(steps: usize) -> Result<String, String> {
     use crate::sim::{controller, plant, run};
-    let (model, params) = run::sample_seating(1.710, 57.6, 0.375)?;
-    let mut pl = plant::Plant::new(&model, params)?;
-    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
+    let (model, params) = run::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
+    let mut pl = plant::Plant::new(&model, params).map_err(|e| e.to_string())?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
     let n = model.nq();
     let mut tau = vec![0.0; n];
     let mut times = Vec::new();
     let mut sink = 0.0;
     for _ in 0..7 {
-        let mut ctrl = controller::Controller::new(&model, cp.clone())?;
+        let mut ctrl = controller::Controller::new(&model, cp.clone()).map_err(|e| e.to_string())?;
         let mut st = start.clone();
         let mut engaged = [false; 2];
         let t = Instant::now();
@@ -311,10 +311,10 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
         "cmaes" => Algorithm::Cmaes,
         other => return Err(format!("--algorithm {other:?}: expected ga or cmaes")),
     };
-    let (model, params) = run::sample_seating(1.710, 57.6, 0.375)?;
-    let mut pl = plant::Plant::new(&model, params.clone())?;
-    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
-    let g = genome::Genome::new(&model, &genome::GeneConfig::default())?;
+    let (model, params) = run::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
+    let mut pl = plant::Plant::new(&model, params.clone()).map_err(|e| e.to_string())?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
+    let g = genome::Genome::new(&model, &genome::GeneConfig::default()).map_err(|e| e.to_string())?;
     let seed_point = g.encode(&cp);
     let problem = problem::Problem {
         model: &model,

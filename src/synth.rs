@@ -316,9 +316,9 @@ fn build_setup(sub: &SynthSubject) -> Result<Setup, String> {
     let mut params = ArmModelParams::new(Sex::Male, sub.height_m, sub.mass_kg);
     seat_subject(&mut params);
     let sh = params.shoulder_r_m;
-    let text = arm_urdf::arms_urdf(&params)?;
+    let text = arm_urdf::arms_urdf(&params).map_err(|e| e.to_string())?;
     let mut model = urdf::load_str(&text, "synth.urdf").map_err(|e| e.to_string())?;
-    let mtoml = arm_urdf::arms_markers_toml(&params, &MarkerOffsets::default())?;
+    let mtoml = arm_urdf::arms_markers_toml(&params, &MarkerOffsets::default()).map_err(|e| e.to_string())?;
     let specs = markers::parse_markers(mtoml.as_bytes(), "synth.markers.toml").map_err(|e| e.to_string())?;
     model.set_markers(&specs)?;
     model.set_gravity(V3::from(arm_urdf::GRAVITY));

@@ -56,6 +56,7 @@
 //! each marked); a static trial ([`super::static_refine`]) replaces them by
 //! measurements.
 
+use super::AnthroError;
 use super::deleva::{self, Segment, SegmentParams};
 use crate::types::{Sex, Side};
 use serde::{Deserialize, Serialize};
@@ -216,12 +217,12 @@ impl ArmModelParams {
     }
 
     /// Checks that every number is usable; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let range = |name: &str, v: f64, lo: f64, hi: f64| -> Result<(), String> {
-            if v.is_finite() && v >= lo && v <= hi {
+    pub fn validate(&self) -> Result<(), AnthroError> {
+        let range = |field: &'static str, value: f64, lo: f64, hi: f64| -> Result<(), AnthroError> {
+            if value.is_finite() && value >= lo && value <= hi {
                 Ok(())
             } else {
-                Err(format!("arm model: {name} = {v} is outside {lo}..{hi}"))
+                Err(AnthroError::OutOfRange { field, value, lo, hi })
             }
         };
         range("height_m", self.height_m, 0.5, 2.5)?;
@@ -235,11 +236,11 @@ impl ArmModelParams {
                 range(name, v, 0.01, 1.0)?;
             }
         }
-        let finite3 = |name: &str, p: &[f64; 3]| -> Result<(), String> {
+        let finite3 = |field: &'static str, p: &[f64; 3]| -> Result<(), AnthroError> {
             if p.iter().all(|c| c.is_finite() && c.abs() < 1e3) {
                 Ok(())
             } else {
-                Err(format!("arm model: {name} = {p:?} must be finite (m)"))
+                Err(AnthroError::NotFinite { field, value: *p })
             }
         };
         finite3("thorax_position_m", &self.thorax_position_m)?;
@@ -260,7 +261,7 @@ impl ArmModelParams {
         let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
             + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
         if !(worst < 1e-6 && det > 0.0) {
-            return Err(format!("arm model: thorax_rotation {r:?} is not a rotation matrix (orthonormal, det +1)"));
+            return Err(AnthroError::NotRotation { rotation: *r });
         }
         range("shoulder_elv_margin_deg", self.shoulder_elv_margin_deg, 0.0, 45.0)?;
         range("elbow_width_m", self.elbow_width_m, 0.0, 0.5)?;
@@ -357,7 +358,7 @@ fn length_note(measured: Option<f64>) -> &'static str {
 
 /// Writes the URDF of the two arms (see the module docs for frames, axes and limits).
 /// Fails when [`ArmModelParams::validate`] does.
-pub fn arms_urdf(params: &ArmModelParams) -> Result<String, String> {
+pub fn arms_urdf(params: &ArmModelParams) -> Result<String, AnthroError> {
     params.validate()?;
     let (ua, fa, hand, th) = (params.upper_arm(), params.forearm(), params.hand(), params.thorax());
     let mut s = String::new();
@@ -600,7 +601,7 @@ fn toml_num(x: f64) -> String {
 /// weight) for every marker of [`marker_set`] — `offsets`' placement where it has one,
 /// [`default_marker`] otherwise — followed by any other marker in `offsets`. Fails on a
 /// non-finite offset or weight, a negative weight or a link the model does not have.
-pub fn arms_markers_toml(params: &ArmModelParams, offsets: &MarkerOffsets) -> Result<String, String> {
+pub fn arms_markers_toml(params: &ArmModelParams, offsets: &MarkerOffsets) -> Result<String, AnthroError> {
     params.validate()?;
     let links = link_names();
     let set = marker_set();
@@ -608,7 +609,7 @@ pub fn arms_markers_toml(params: &ArmModelParams, offsets: &MarkerOffsets) -> Re
     for (name, _) in &set {
         match offsets.get(name).cloned().or_else(|| default_marker(params, name)) {
             Some(m) => list.push(m),
-            None => return Err(format!("marker {name}: no placement")),
+            None => return Err(AnthroError::NoPlacement { marker: name.clone() }),
         }
     }
     list.extend(offsets.markers.values().filter(|m| !set.iter().any(|(n, _)| *n == m.name)).cloned());
@@ -619,16 +620,16 @@ pub fn arms_markers_toml(params: &ArmModelParams, offsets: &MarkerOffsets) -> Re
     );
     for m in &list {
         if !links.contains(&m.link) {
-            return Err(format!("marker {}: link {:?} is not in the arm model", m.name, m.link));
+            return Err(AnthroError::UnknownLink { marker: m.name.clone(), link: m.link.clone() });
         }
         if !m.offset.iter().all(|c| c.is_finite()) {
-            return Err(format!("marker {}: offset {:?} is not finite", m.name, m.offset));
+            return Err(AnthroError::MarkerOffset { marker: m.name.clone(), offset: m.offset });
         }
         if !(m.weight.is_finite() && m.weight >= 0.0) {
-            return Err(format!("marker {}: weight {} must be finite and >= 0", m.name, m.weight));
+            return Err(AnthroError::MarkerWeight { marker: m.name.clone(), weight: m.weight });
         }
         if m.name.is_empty() || !m.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-            return Err(format!("marker {:?}: names use only A-Z a-z 0-9 _ -", m.name));
+            return Err(AnthroError::MarkerName { marker: m.name.clone() });
         }
         let _ = write!(
             s,
@@ -984,7 +985,7 @@ mod tests {
         assert_eq!(m["offset"].as_array().unwrap()[1].as_float(), Some(-0.3));
         // Bad overrides are errors, not files.
         o.insert(MarkerDef { name: "RLE".into(), link: "femur_r".into(), offset: [0.0; 3], weight: 1.0 });
-        assert!(arms_markers_toml(&p, &o).unwrap_err().contains("femur_r"));
+        assert!(arms_markers_toml(&p, &o).unwrap_err().to_string().contains("femur_r"));
         o.insert(MarkerDef { name: "RLE".into(), link: "humerus_r".into(), offset: [f64::NAN, 0.0, 0.0], weight: 1.0 });
         assert!(arms_markers_toml(&p, &o).is_err());
     }
@@ -1004,10 +1005,10 @@ mod tests {
     fn invalid_params_are_errors() {
         let mut p = ArmModelParams::new(Sex::Male, 1.71, 57.6);
         p.thorax_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]];
-        assert!(arms_urdf(&p).unwrap_err().contains("thorax_rotation"));
+        assert!(matches!(arms_urdf(&p).unwrap_err(), AnthroError::NotRotation { .. }));
         let mut p = ArmModelParams::new(Sex::Male, 1.71, 57.6);
         p.forearm_length_m = Some(f64::NAN);
-        assert!(arms_urdf(&p).unwrap_err().contains("forearm_length_m"));
+        assert!(arms_urdf(&p).unwrap_err().to_string().contains("forearm_length_m"));
         let mut p = ArmModelParams::new(Sex::Male, f64::INFINITY, 57.6);
         assert!(arms_urdf(&p).is_err());
         p.height_m = 1.7;

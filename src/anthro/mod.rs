@@ -8,12 +8,14 @@
 //! * [`static_refine`]: segment lengths, thorax pose, shoulder centres and marker
 //!   offsets measured from a static trial.
 //!
-//! The `model` stage (`crate::stages::model`) ties them together.
+//! The `model` stage (`crate::stages::model`) ties them together. Errors: [`AnthroError`].
 
 pub mod arm_urdf;
 pub mod deleva;
+mod error;
 pub mod static_refine;
 
 pub use arm_urdf::{ArmModelParams, MarkerDef, MarkerOffsets, arms_markers_toml, arms_urdf};
 pub use deleva::{Segment, SegmentParams, segment};
+pub use error::AnthroError;
 pub use static_refine::refine;

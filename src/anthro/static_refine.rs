@@ -45,6 +45,7 @@
 //! assumption); a marker whose offset cannot be measured keeps its default placement
 //! ([`super::arm_urdf::default_marker`]). Each fallback is written to the notes.
 
+use super::AnthroError;
 use super::arm_urdf::{self, ArmModelParams, MarkerDef, MarkerOffsets};
 use super::deleva::{self, Segment};
 use crate::types::Side;
@@ -84,22 +85,22 @@ fn from_rows(r: &[[f64; 3]; 3]) -> M3 {
 }
 
 /// The ISB thorax frame (origin IJ, R_lab_thorax) from IJ, PX, C7, T8, or why not.
-pub fn thorax_frame(m: &StaticMarkers) -> Result<(V3, M3), String> {
+pub fn thorax_frame(m: &StaticMarkers) -> Result<(V3, M3), AnthroError> {
     let names = ["IJ", "PX", "C7", "T8"];
-    let missing: Vec<&str> = names.iter().copied().filter(|n| get(m, n).is_none()).collect();
+    let missing: Vec<&'static str> = names.iter().copied().filter(|n| get(m, n).is_none()).collect();
     if !missing.is_empty() {
-        return Err(format!("missing {}", missing.join(", ")));
+        return Err(AnthroError::MissingThoraxMarkers { markers: missing });
     }
     let (ij, px, c7, t8) = match (get(m, "IJ"), get(m, "PX"), get(m, "C7"), get(m, "T8")) {
         (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
-        _ => return Err("missing thorax markers".into()),
+        _ => return Err(AnthroError::MissingThoraxMarkers { markers: names.to_vec() }),
     };
     let upper = (ij + c7) * 0.5;
     let lower = (px + t8) * 0.5;
     let y = upper - lower;
     let n = (c7 - ij).cross(&(lower - ij));
     if y.norm() < 1e-3 || n.norm() < 1e-6 {
-        return Err("IJ, PX, C7, T8 are (nearly) collinear or coincident".into());
+        return Err(AnthroError::DegenerateThorax);
     }
     let y = y.normalize();
     let x = y.cross(&n.normalize()).normalize();
@@ -206,7 +207,7 @@ fn decide_length(
 pub fn refine(
     markers: &StaticMarkers,
     params: &ArmModelParams,
-) -> Result<(ArmModelParams, MarkerOffsets, Vec<String>), String> {
+) -> Result<(ArmModelParams, MarkerOffsets, Vec<String>), AnthroError> {
     params.validate()?;
     let mut notes = Vec::new();
     let mut p = params.clone();
@@ -409,7 +410,7 @@ pub fn refine(
     // Every measured marker must be one of the model's (a cheap consistency check).
     let links = arm_urdf::link_names();
     if let Some(m) = offsets.markers.values().find(|m| !links.contains(&m.link)) {
-        return Err(format!("internal: marker {} on unknown link {}", m.name, m.link));
+        return Err(AnthroError::RefinedMarkerLink { marker: m.name.clone(), link: m.link.clone() });
     }
     Ok((p, offsets, notes))
 }

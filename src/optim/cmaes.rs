@@ -14,6 +14,7 @@
 //! Like [`super::ga`], the state is explicit and every draw of generation g comes from ChaCha8 on
 //! stream g, so runs are reproducible and resumable whatever the thread count.
 
+use crate::settings::SettingError;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
@@ -60,19 +61,21 @@ impl Default for CmaesConfig {
 }
 
 impl CmaesConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the `[optimize.cmaes]` section; the error's key is the full pipeline.toml key.
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let bad = |k: &str, message: String| Err(SettingError::new(format!("optimize.cmaes.{k}"), message));
         if !(self.sigma0.is_finite() && self.sigma0 > 0.0 && self.sigma0 <= 1.0) {
-            return Err(format!("optimize.cmaes.sigma0 = {} must be within 0..1", self.sigma0));
+            return bad("sigma0", format!("{} must be within 0..1 (> 0)", self.sigma0));
         }
         if !(self.pop_factor.is_finite() && self.pop_factor >= 1.0) {
-            return Err(format!("optimize.cmaes.pop_factor = {} must be >= 1", self.pop_factor));
+            return bad("pop_factor", format!("{} must be >= 1", self.pop_factor));
         }
         if self.lambda == 1 || self.lambda > 100_000 {
-            return Err(format!("optimize.cmaes.lambda = {} must be 0 (default) or 2..100000", self.lambda));
+            return bad("lambda", format!("{} must be 0 (default) or 2..100000", self.lambda));
         }
         for (k, v) in [("tol_fun", self.tol_fun), ("tol_x", self.tol_x), ("boundary_weight", self.boundary_weight)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("optimize.cmaes.{k} = {v} must be finite and >= 0"));
+                return bad(k, format!("{v} must be finite and >= 0"));
             }
         }
         Ok(())

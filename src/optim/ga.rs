@@ -11,6 +11,7 @@
 //!
 //! Ties in fitness are broken by index (a stable sort), so the ranking is deterministic too.
 
+use crate::settings::SettingError;
 use serde::{Deserialize, Serialize};
 
 /// Crossover operator.
@@ -83,22 +84,27 @@ impl Default for GaConfig {
 }
 
 impl GaConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the `[optimize.ga]` section; the error's key is the full pipeline.toml key.
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let bad = |k: &str, message: String| Err(SettingError::new(format!("optimize.ga.{k}"), message));
         if !(2..=100_000).contains(&self.population) {
-            return Err(format!("optimize.ga.population = {} must be within 2..100000", self.population));
+            return bad("population", format!("{} must be within 2..100000", self.population));
         }
         if self.generations > 1_000_000 {
-            return Err("optimize.ga.generations must be <= 1000000".into());
+            return bad("generations", format!("{} must be <= 1000000", self.generations));
         }
         if self.tournament < 1 || self.tournament > self.population {
-            return Err(format!("optimize.ga.tournament = {} must be within 1..population", self.tournament));
+            return bad(
+                "tournament",
+                format!("{} must be within 1..population ({})", self.tournament, self.population),
+            );
         }
         if self.elites >= self.population {
-            return Err(format!("optimize.ga.elites = {} must be < population", self.elites));
+            return bad("elites", format!("{} must be < population ({})", self.elites, self.population));
         }
         for (k, v) in [("crossover_prob", self.crossover_prob), ("mutation_prob", self.mutation_prob)] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("optimize.ga.{k} = {v} must be within 0..1"));
+                return bad(k, format!("{v} must be within 0..1"));
             }
         }
         for (k, v) in [
@@ -108,7 +114,7 @@ impl GaConfig {
             ("gaussian_sigma", self.gaussian_sigma),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("optimize.ga.{k} = {v} must be finite and >= 0"));
+                return bad(k, format!("{v} must be finite and >= 0"));
             }
         }
         Ok(())

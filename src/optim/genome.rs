@@ -15,7 +15,9 @@
 //! switch angles (push_at, recovery_at) when optimised. Units: s, 1, 1/rad (N·m/rad with gain 1),
 //! s/rad, 1, rad.
 
+use super::OptimError;
 use crate::model::Model;
+use crate::settings::SettingError;
 use crate::sim::controller::{ControllerParams, PhaseParams, PhaseSwitch};
 use serde::{Deserialize, Serialize};
 
@@ -63,12 +65,19 @@ impl GeneRange {
         if u.is_finite() { u.clamp(0.0, 1.0) } else { 0.0 }
     }
 
-    fn validate(&self, key: &str) -> Result<(), String> {
+    /// Checks the range under the pipeline.toml key `key`.
+    fn validate(&self, key: &str) -> Result<(), SettingError> {
         if !(self.lo.is_finite() && self.hi.is_finite() && self.lo < self.hi) {
-            return Err(format!("{key}: lo = {} and hi = {} must be finite with lo < hi", self.lo, self.hi));
+            return Err(SettingError::new(
+                key,
+                format!("lo = {} and hi = {} must be finite with lo < hi", self.lo, self.hi),
+            ));
         }
         if self.scale == Scale::Log && self.lo * self.hi <= 0.0 {
-            return Err(format!("{key}: a log scale needs lo and hi of one sign, not zero ({}, {})", self.lo, self.hi));
+            return Err(SettingError::new(
+                key,
+                format!("a log scale needs lo and hi of one sign, not zero ({}, {})", self.lo, self.hi),
+            ));
         }
         Ok(())
     }
@@ -115,7 +124,9 @@ impl Default for GeneConfig {
 }
 
 impl GeneConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the `[optimize.genes]` section; the error's key is the full pipeline.toml key
+    /// (`optimize.genes.<kind>`).
+    pub fn validate(&self) -> Result<(), SettingError> {
         for (k, r) in [
             ("tau_s", self.tau_s),
             ("delta", self.delta),
@@ -127,8 +138,11 @@ impl GeneConfig {
         ] {
             r.validate(&format!("optimize.genes.{k}"))?;
         }
-        if self.tau_s.lo <= 0.0 || self.delta.lo < 0.0 {
-            return Err("optimize.genes: tau_s must be > 0 s and delta >= 0".into());
+        if self.tau_s.lo <= 0.0 {
+            return Err(SettingError::new("optimize.genes.tau_s", format!("lo = {} must be > 0 s", self.tau_s.lo)));
+        }
+        if self.delta.lo < 0.0 {
+            return Err(SettingError::new("optimize.genes.delta", format!("lo = {} must be >= 0", self.delta.lo)));
         }
         Ok(())
     }
@@ -148,7 +162,8 @@ pub struct Genome {
 }
 
 impl Genome {
-    pub fn new(model: &Model, cfg: &GeneConfig) -> Result<Self, String> {
+    /// The genome of `model`'s joints under the bounds `cfg` (errors when `cfg` does not validate).
+    pub fn new(model: &Model, cfg: &GeneConfig) -> Result<Self, OptimError> {
         cfg.validate()?;
         let names: Vec<&str> = model.joints().iter().map(|j| j.name.as_str()).collect();
         let mut slots: Vec<String> = Vec::new();

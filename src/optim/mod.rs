@@ -7,6 +7,11 @@
 //! stream per generation); candidates are generated serially and evaluated as a batch by the
 //! caller (in parallel with rayon, results kept in candidate order), so the same seed gives
 //! bit-identical results whatever the thread count.
+//!
+//! Errors: each section's `validate()` returns a [`crate::settings::SettingError`] keyed by its
+//! pipeline.toml key (`optimize.ga.population`); what fails beyond a section check is an
+//! [`OptimError`]. An evaluation itself never fails: a diverged or invalid simulation is scored
+//! ([`problem::Evaluation::diverged`]).
 
 pub mod cmaes;
 pub mod ga;
@@ -16,6 +21,14 @@ pub mod problem;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+/// Why a search cannot be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptimError {
+    /// A section of `[optimize]` does not validate.
+    #[error(transparent)]
+    Setting(#[from] crate::settings::SettingError),
+}
 
 /// The generator of generation `stream` of a run seeded with `seed`.
 pub fn generation_rng(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -238,6 +251,25 @@ pub fn initial_population(d: usize, size: usize, seed_point: Option<&[f64]>, spr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every section check names the full pipeline.toml key, the value and the allowed range.
+    #[test]
+    fn section_checks_name_their_pipeline_toml_keys() {
+        let e = ga::GaConfig { population: 1, ..Default::default() }.validate().unwrap_err();
+        assert_eq!(e.key, "optimize.ga.population");
+        assert_eq!(e.to_string(), "optimize.ga.population: 1 must be within 2..100000");
+        let e = cmaes::CmaesConfig { sigma0: 2.0, ..Default::default() }.validate().unwrap_err();
+        assert_eq!(e.key, "optimize.cmaes.sigma0");
+        assert!(e.message.contains('2'), "{e}");
+        let e = problem::ObjectiveConfig { penalty: -1.0, ..Default::default() }.validate().unwrap_err();
+        assert_eq!((e.key.as_str(), e.message.as_str()), ("optimize.objective.penalty", "-1 must be > 0"));
+        let mut genes = genome::GeneConfig::default();
+        genes.k.hi = 1.0;
+        let e = genes.validate().unwrap_err();
+        assert_eq!(e.key, "optimize.genes.k");
+        assert!(e.message.contains("log scale"), "{e}");
+        assert!(genome::GeneConfig::default().validate().is_ok());
+    }
 
     /// A search checkpointed (serde_json) after every generation and resumed from the text gives
     /// the same history and best point as one run straight through, for both algorithms.

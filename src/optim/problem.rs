@@ -25,6 +25,7 @@
 
 use super::genome::Genome;
 use crate::model::Model;
+use crate::settings::SettingError;
 use crate::sim::controller::{Controller, ControllerParams, LeverSense, Phase};
 use crate::sim::metrics::EffortMeter;
 use crate::sim::plant::{Plant, PlantParams, PlantState};
@@ -77,19 +78,21 @@ impl Default for ObjectiveConfig {
 }
 
 impl ObjectiveConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the `[optimize.objective]` section; the error's key is the full pipeline.toml key.
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let key = |k: &str| format!("optimize.objective.{k}");
         let pos = |k: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("optimize.objective.{k} = {v} must be >= 0")) }
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(SettingError::new(key(k), format!("{v} must be >= 0"))) }
         };
         pos("min_distance_m", self.min_distance_m)?;
         pos("target_speed_m_s", self.target_speed_m_s)?;
         pos("speed_weight", self.speed_weight)?;
         pos("periodicity_weight", self.periodicity_weight)?;
         if self.min_distance_m <= 0.0 {
-            return Err("optimize.objective.min_distance_m must be > 0 m".into());
+            return Err(SettingError::new(key("min_distance_m"), format!("{} must be > 0 m", self.min_distance_m)));
         }
         if !(self.penalty.is_finite() && self.penalty > 0.0) {
-            return Err(format!("optimize.objective.penalty = {} must be > 0", self.penalty));
+            return Err(SettingError::new(key("penalty"), format!("{} must be > 0", self.penalty)));
         }
         Ok(())
     }

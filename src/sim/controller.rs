@@ -24,6 +24,7 @@
 //! inputs (the paper adds INV in N·m to the same input, so a neuron unit is effectively N·m).
 //! No allocation per step.
 
+use super::SimError;
 use super::matsuoka::{OscillatorBank, OscillatorParams};
 use crate::dynamics::{Data, DynamicsError, rnea::gravity_torques};
 use crate::model::Model;
@@ -74,20 +75,22 @@ impl PhaseParams {
         PhaseParams { oscillators: vec![osc; n], k: vec![0.0; n], c: vec![0.0; n], p: vec![0.0; n] }
     }
 
-    fn validate(&self, n: usize, what: &str) -> Result<(), String> {
-        for (name, len) in
+    /// Checks the lengths against `n` joints and the numbers; `phase` (`push`, `recovery`) names
+    /// the phase in the error.
+    fn validate(&self, n: usize, phase: &'static str) -> Result<(), SimError> {
+        for (field, len) in
             [("oscillators", self.oscillators.len()), ("k", self.k.len()), ("c", self.c.len()), ("p", self.p.len())]
         {
             if len != n {
-                return Err(format!("{what}.{name} has {len} entries, the model has {n} joints"));
+                return Err(SimError::PhaseLength { phase, field, len, joints: n });
             }
         }
-        for (i, o) in self.oscillators.iter().enumerate() {
-            o.validate().map_err(|e| format!("{what}.oscillators[{i}]: {e}"))?;
+        for (index, o) in self.oscillators.iter().enumerate() {
+            o.validate().map_err(|e| SimError::PhaseOscillator { phase, index, source: Box::new(e) })?;
         }
-        for (name, v) in [("k", &self.k), ("c", &self.c), ("p", &self.p)] {
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!("{what}.{name}[{i}] = {} must be finite", v[i]));
+        for (field, v) in [("k", &self.k), ("c", &self.c), ("p", &self.p)] {
+            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                return Err(SimError::PhaseValue { phase, field, index, value: v[index] });
             }
         }
         Ok(())
@@ -118,33 +121,29 @@ fn yes() -> bool {
 
 impl ControllerParams {
     /// Checks lengths against `n` joints and the numbers.
-    pub fn validate(&self, n: usize) -> Result<(), String> {
+    pub fn validate(&self, n: usize) -> Result<(), SimError> {
         self.push.validate(n, "push")?;
         self.recovery.validate(n, "recovery")?;
         if self.gain.len() != n || self.limits.len() != n {
-            return Err(format!(
-                "gain has {} and limits {} entries, the model has {n} joints",
-                self.gain.len(),
-                self.limits.len()
-            ));
+            return Err(SimError::ControllerLength { gain: self.gain.len(), limits: self.limits.len(), joints: n });
         }
-        for (i, l) in self.limits.iter().enumerate() {
+        for (index, l) in self.limits.iter().enumerate() {
             if !(l[0].is_finite() && l[1].is_finite() && l[0] <= l[1]) {
-                return Err(format!("limits[{i}] = {l:?} must be finite with min <= max"));
+                return Err(SimError::TorqueLimits { index, limits: *l });
             }
         }
-        if let Some(i) = self.gain.iter().position(|g| !g.is_finite()) {
-            return Err(format!("gain[{i}] must be finite"));
+        if let Some(index) = self.gain.iter().position(|g| !g.is_finite()) {
+            return Err(SimError::Gain { index, value: self.gain[index] });
         }
         match self.switch {
             PhaseSwitch::LeverAngle { push_at_rad, recovery_at_rad } => {
                 if !push_at_rad.is_finite() || !recovery_at_rad.is_finite() || push_at_rad >= recovery_at_rad {
-                    return Err("switch: push_at_rad must be below recovery_at_rad".into());
+                    return Err(SimError::SwitchOrder { push_at_rad, recovery_at_rad });
                 }
             }
             PhaseSwitch::Clutch { push_at_rad } => {
                 if !push_at_rad.is_finite() {
-                    return Err("switch: push_at_rad must be finite".into());
+                    return Err(SimError::SwitchAngle { push_at_rad });
                 }
             }
         }
@@ -178,7 +177,7 @@ pub struct Controller<'m> {
 
 impl<'m> Controller<'m> {
     /// A controller for `model` (its gravity is used for INV), oscillators at rest.
-    pub fn new(model: &'m Model, params: ControllerParams) -> Result<Self, String> {
+    pub fn new(model: &'m Model, params: ControllerParams) -> Result<Self, SimError> {
         let n = model.nq();
         params.validate(n)?;
         let phase = params.start_phase;
@@ -388,9 +387,15 @@ mod tests {
         let model = pendulum(1.0, 0.3);
         let mut prm = params(OscillatorParams::paper_form(0.05, 0.05, 2.0), 0.0, 1.0, 100.0);
         prm.gain = vec![1.0, 2.0];
-        assert!(Controller::new(&model, prm).unwrap_err().contains("gain"));
+        let e = Controller::new(&model, prm).unwrap_err();
+        assert!(matches!(e, SimError::ControllerLength { gain: 2, limits: 1, joints: 1 }), "{e}");
+        assert!(e.to_string().contains("gain"));
         let mut prm = params(OscillatorParams::paper_form(0.05, 0.05, 2.0), 0.0, 1.0, 100.0);
         prm.limits = vec![[1.0, -1.0]];
-        assert!(Controller::new(&model, prm).unwrap_err().contains("limits[0]"));
+        assert!(Controller::new(&model, prm).unwrap_err().to_string().contains("limits[0]"));
+        let mut prm = params(OscillatorParams::paper_form(0.05, 0.05, 2.0), 0.0, 1.0, 100.0);
+        prm.recovery.oscillators[0].delta = -1.0;
+        let e = Controller::new(&model, prm).unwrap_err().to_string();
+        assert!(e.contains("recovery.oscillators[0]") && e.contains("delta = -1"), "{e}");
     }
 }

@@ -22,9 +22,11 @@
 //! W_J, D, I = W_J / D, positive work, ∫τ², pushes, clutch engagement, grip error, the parameters),
 //! where `<name>` is the params file's stem; written atomically.
 
+use super::SimError;
 use super::controller::{Controller, ControllerParams};
 use super::plant::{Plant, PlantParams};
 use super::run::{hand_tuned, posture_guess, simulate};
+use crate::atomic::AtomicError;
 use crate::config::Config;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -48,24 +50,29 @@ enum ControllerSpec {
 }
 
 /// Runs the job; returns a summary line and the paths written.
-pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: Option<f64>) -> Result<String, String> {
-    let sub = cfg.subject(subject).ok_or_else(|| format!("no subject {subject:?} in {}", cfg.path.display()))?;
-    let text = std::fs::read_to_string(params_path).map_err(|e| format!("{}: {e}", params_path.display()))?;
-    let file: ParamsFile = toml::from_str(&text).map_err(|e| format!("{}: {e}", params_path.display()))?;
+pub fn run_simulation(
+    cfg: &Config,
+    subject: &str,
+    params_path: &Path,
+    seconds: Option<f64>,
+) -> Result<String, SimError> {
+    let sub = cfg
+        .subject(subject)
+        .ok_or_else(|| SimError::NoSubject { subject: subject.to_string(), config: cfg.path.clone() })?;
+    let text = std::fs::read_to_string(params_path)
+        .map_err(|source| SimError::Io { path: params_path.to_path_buf(), source })?;
+    let file: ParamsFile =
+        toml::from_str(&text).map_err(|source| SimError::ParamsFile { path: params_path.to_path_buf(), source })?;
     let urdf = cfg.derived_dir().join(&sub.id).join("model").join("model.urdf");
     if !urdf.is_file() {
-        return Err(format!(
-            "{} does not exist: run `pipeline run --subject {} --stage model` first",
-            urdf.display(),
-            sub.id
-        ));
+        return Err(SimError::NoModel { urdf, subject: sub.id.clone() });
     }
-    let model = crate::model::urdf::load_isb_model(&urdf).map_err(|e| e.to_string())?;
+    let model = crate::model::urdf::load_isb_model(&urdf)?;
     let plant_params = subject_plant(cfg, sub, &model, &[(&file.plant, format!("{} [plant]", params_path.display()))])?;
     let mut plant = Plant::new(&model, plant_params.clone())?;
     let (ctrl_params, mut state) = match file.controller {
         ControllerSpec::Preset { preset } if preset == "hand_tuned" => hand_tuned(&mut plant, &model)?,
-        ControllerSpec::Preset { preset } => return Err(format!("unknown controller preset {preset:?} (hand_tuned)")),
+        ControllerSpec::Preset { preset } => return Err(SimError::UnknownPreset { preset }),
         ControllerSpec::Explicit(p) => {
             let a = file.start_lever_rad.unwrap_or(-0.28);
             let st = plant.initial_state([a; 2], &posture_guess(&model))?;
@@ -78,7 +85,7 @@ pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: 
     }
     let secs = seconds.or(file.seconds).unwrap_or(5.0);
     if !(secs > 0.0 && secs <= 3600.0) {
-        return Err(format!("seconds = {secs} must be within 0..3600"));
+        return Err(SimError::Seconds { seconds: secs });
     }
     let rate = file.output_rate_hz.unwrap_or(100.0);
     let every = ((1.0 / rate) / plant_params.dt_s).round().max(1.0) as usize;
@@ -90,15 +97,20 @@ pub fn run_simulation(cfg: &Config, subject: &str, params_path: &Path, seconds: 
     let mut ts = r.trajectory;
     ts.meta.insert("simulate.subject".into(), sub.id.clone());
     ts.meta.insert("simulate.params".into(), params_path.display().to_string());
-    crate::atomic::write_with(&traj, |tmp| crate::parquet_io::write_timeseries(&ts, tmp).map_err(|e| e.to_string()))
-        .map_err(|e| format!("{}: {e}", traj.display()))?;
+    crate::atomic::write_with(&traj, |tmp| crate::parquet_io::write_timeseries(&ts, tmp)).map_err(|e| match e {
+        AtomicError::Io(source) => SimError::Io { path: traj.clone(), source },
+        AtomicError::Inner(e) => SimError::Parquet(e),
+    })?;
     let mut summary = r.summary;
     summary["subject"] = serde_json::json!(sub.id);
-    summary["plant"] = serde_json::to_value(&plant_params).map_err(|e| e.to_string())?;
-    summary["controller"] = serde_json::to_value(&ctrl_params).map_err(|e| e.to_string())?;
+    summary["plant"] = serde_json::to_value(&plant_params)?;
+    summary["controller"] = serde_json::to_value(&ctrl_params)?;
     let sj = dir.join(format!("{name}.summary.json"));
-    let bytes = serde_json::to_vec_pretty(&summary).map_err(|e| e.to_string())?;
-    crate::atomic::write_with(&sj, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| format!("{}: {e}", sj.display()))?;
+    let bytes = serde_json::to_vec_pretty(&summary)?;
+    crate::atomic::write_with(&sj, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| {
+        let (AtomicError::Io(source) | AtomicError::Inner(source)) = e;
+        SimError::Io { path: sj.clone(), source }
+    })?;
     let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     Ok(format!(
         "{}: {secs} s, distance {:.2} m, W_J {:.1} J, I = {:.1} J/m, {} pushes, max grip error {:.1} mm -> {}",
@@ -120,10 +132,12 @@ pub fn subject_plant(
     sub: &crate::config::Subject,
     model: &crate::model::Model,
     extra: &[(&toml::Table, String)],
-) -> Result<PlantParams, String> {
+) -> Result<PlantParams, SimError> {
     let mut data = crate::dynamics::Data::new(model);
-    crate::dynamics::forward_kinematics(model, &mut data, &vec![0.0; model.nq()]).map_err(|e| e.to_string())?;
-    let sh = model.joint_index("shoulder_elv_plane_r").ok_or("the model has no shoulder_elv_plane_r")?;
+    crate::dynamics::forward_kinematics(model, &mut data, &vec![0.0; model.nq()])
+        .map_err(|source| SimError::Dynamics { during: "chair: shoulder placement", source })?;
+    let sh =
+        model.joint_index("shoulder_elv_plane_r").ok_or(SimError::MissingJoint { joint: "shoulder_elv_plane_r" })?;
     let z = data.o_mi[sh].translation.z.abs() + crate::synth::LEVER_LATERAL_M;
     let mut plant_params = PlantParams {
         pivot_m: [[0.0, crate::synth::AXLE_HEIGHT_M, z], [0.0, crate::synth::AXLE_HEIGHT_M, -z]],
@@ -138,11 +152,11 @@ pub fn subject_plant(
         if table.is_empty() {
             continue;
         }
-        let mut t = toml::Table::try_from(&plant_params).map_err(|e| e.to_string())?;
+        let mut t = toml::Table::try_from(&plant_params)?;
         for (k, v) in table.iter() {
             t.insert(k.clone(), v.clone());
         }
-        plant_params = t.try_into().map_err(|e| format!("{origin}: {e}"))?;
+        plant_params = t.try_into().map_err(|source| SimError::PlantOverride { origin: origin.clone(), source })?;
     }
     plant_params.validate()?;
     Ok(plant_params)

@@ -29,6 +29,7 @@
 //! (the `max(0, ·)` kinks are Lipschitz, so the order is kept). `feed` is held constant over a step (zero
 //! order hold, the value at the start of the step). No allocation anywhere in stepping.
 
+use super::SimError;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of one Matsuoka oscillator.
@@ -72,19 +73,19 @@ impl OscillatorParams {
 
     /// Checks that every time constant is finite and > 0 s, `delta` and `beta` are finite and ≥ 0, and
     /// `s` is finite. The error names the field and its value.
-    pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [("tau1_s", self.tau1_s), ("tau2_s", self.tau2_s), ("tau_adapt_s", self.tau_adapt_s)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("oscillator parameter {name} = {v}: expected a finite time constant > 0 s"));
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (field, value) in [("tau1_s", self.tau1_s), ("tau2_s", self.tau2_s), ("tau_adapt_s", self.tau_adapt_s)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SimError::Oscillator { field, value, expected: "a finite time constant > 0 s" });
             }
         }
-        for (name, v) in [("delta", self.delta), ("beta", self.beta)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("oscillator parameter {name} = {v}: expected a finite weight >= 0"));
+        for (field, value) in [("delta", self.delta), ("beta", self.beta)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(SimError::Oscillator { field, value, expected: "a finite weight >= 0" });
             }
         }
         if !self.s.is_finite() {
-            return Err(format!("oscillator parameter s = {}: expected a finite tonic input", self.s));
+            return Err(SimError::Oscillator { field: "s", value: self.s, expected: "a finite tonic input" });
         }
         Ok(())
     }
@@ -242,23 +243,19 @@ impl OscillatorBank {
     /// A bank with one oscillator per entry of `params`, every state zero (set asymmetric initial states
     /// through [`OscillatorBank::states_mut`]). Errors if any parameter set fails
     /// [`OscillatorParams::validate`] (the message names the oscillator index).
-    pub fn new(params: Vec<OscillatorParams>) -> Result<Self, String> {
+    pub fn new(params: Vec<OscillatorParams>) -> Result<Self, SimError> {
         let states = vec![OscillatorState::default(); params.len()];
         Self::with_states(params, states)
     }
 
     /// A bank with given parameters and initial states (same length). Errors on a length mismatch or a
     /// parameter set that fails validation.
-    pub fn with_states(params: Vec<OscillatorParams>, states: Vec<OscillatorState>) -> Result<Self, String> {
+    pub fn with_states(params: Vec<OscillatorParams>, states: Vec<OscillatorState>) -> Result<Self, SimError> {
         if params.len() != states.len() {
-            return Err(format!(
-                "oscillator bank: {} parameter sets but {} initial states; expected equal counts",
-                params.len(),
-                states.len()
-            ));
+            return Err(SimError::BankLength { params: params.len(), states: states.len() });
         }
-        for (i, p) in params.iter().enumerate() {
-            p.validate().map_err(|e| format!("oscillator {i}: {e}"))?;
+        for (index, p) in params.iter().enumerate() {
+            p.validate().map_err(|e| SimError::BankOscillator { index, source: Box::new(e) })?;
         }
         let weights = vec![[f64::NAN; 6]; params.len()];
         Ok(Self { params, states, weights, weights_dt: f64::NAN })
@@ -281,13 +278,10 @@ impl OscillatorBank {
 
     /// Replaces the parameters of oscillator `index` (e.g. the paper switches τ1, τ2, δ between the
     /// driving and the recovery phase), keeping its state. Errors on a bad index or invalid parameters.
-    pub fn set_params(&mut self, index: usize, params: OscillatorParams) -> Result<(), String> {
-        let n = self.params.len();
-        params.validate().map_err(|e| format!("oscillator {index}: {e}"))?;
-        let slot = self
-            .params
-            .get_mut(index)
-            .ok_or_else(|| format!("oscillator index {index} out of range; the bank has {n} oscillators"))?;
+    pub fn set_params(&mut self, index: usize, params: OscillatorParams) -> Result<(), SimError> {
+        let len = self.params.len();
+        params.validate().map_err(|e| SimError::BankOscillator { index, source: Box::new(e) })?;
+        let slot = self.params.get_mut(index).ok_or(SimError::OscillatorIndex { index, len })?;
         *slot = params;
         if let Some(w) = self.weights.get_mut(index)
             && self.weights_dt.is_finite()
@@ -643,7 +637,7 @@ mod tests {
             (OscillatorParams { s: f64::NAN, ..Default::default() }, "s ="),
         ];
         for (p, field) in bad {
-            let e = p.validate().unwrap_err();
+            let e = p.validate().unwrap_err().to_string();
             assert!(e.contains(field), "{e}");
         }
     }
@@ -703,6 +697,10 @@ mod tests {
             OscillatorParams { tau1_s: 0.0, ..Default::default() },
         ])
         .unwrap_err();
+        assert!(
+            matches!(&e, SimError::BankOscillator { index: 1, source } if matches!(**source, SimError::Oscillator { field: "tau1_s", .. }))
+        );
+        let e = e.to_string();
         assert!(e.contains("oscillator 1") && e.contains("tau1_s"), "{e}");
         assert!(OscillatorBank::with_states(vec![OscillatorParams::default()], vec![]).is_err());
         let mut bank = OscillatorBank::new(vec![OscillatorParams::default(); 2]).unwrap();
@@ -712,7 +710,7 @@ mod tests {
         bank.set_params(1, q).unwrap();
         assert_eq!(bank.params()[1], q);
         assert_eq!(bank.states()[1], KICK);
-        assert!(bank.set_params(2, q).is_err());
+        assert!(matches!(bank.set_params(2, q), Err(SimError::OscillatorIndex { index: 2, len: 2 })));
         assert!(bank.set_params(0, OscillatorParams { beta: -1.0, ..q }).is_err());
         assert_eq!(bank.params()[0], OscillatorParams::default());
     }

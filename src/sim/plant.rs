@@ -89,10 +89,12 @@
 //! and the shoulder must stay off elevation 0, where the mass matrix is singular
 //! ([`crate::model`]'s policy); nothing here enforces the joint limits.
 
+use super::SimError;
 use super::clutch::{ClutchSolution, ClutchSystem};
 use crate::anthro::arm_urdf::ArmModelParams;
 use crate::dynamics::{self, Data, ExternalWrench};
 use crate::model::Model;
+use crate::settings::SettingError;
 use crate::synth::{AXLE_HEIGHT_M, CHAIR_MASS_KG, LEVER_LATERAL_M, ROLLING_COEFF, SLOPE_DEG, WHEEL_RADIUS_M};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -180,15 +182,16 @@ impl PlantParams {
         }
     }
 
-    /// Checks every number; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let check = |name: &str, v: f64, lo: f64, hi: f64, lo_open: bool| -> Result<(), String> {
+    /// Checks every number; the error's key is `plant.<field>`, its message the value and the
+    /// allowed range.
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let check = |name: &str, v: f64, lo: f64, hi: f64, lo_open: bool| -> Result<(), SettingError> {
             let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
             if ok {
                 Ok(())
             } else {
                 let b = if lo_open { "(" } else { "[" };
-                Err(format!("plant: {name} = {v} is outside {b}{lo}, {hi}]"))
+                Err(SettingError::new(format!("plant.{name}"), format!("{v} is outside {b}{lo}, {hi}]")))
             }
         };
         check("dt_s", self.dt_s, 0.0, 0.001, true)?;
@@ -203,9 +206,9 @@ impl PlantParams {
         check("lever_inertia_kgm2", self.lever_inertia_kgm2, 0.0, 100.0, true)?;
         let min_inertia = self.lever_mass_kg * self.lever_com_m * self.lever_com_m;
         if self.lever_inertia_kgm2 < min_inertia * (1.0 - 1e-12) {
-            return Err(format!(
-                "plant: lever_inertia_kgm2 = {} is below m c² = {min_inertia} (parallel-axis theorem)",
-                self.lever_inertia_kgm2
+            return Err(SettingError::new(
+                "plant.lever_inertia_kgm2",
+                format!("{} is below m c² = {min_inertia} (parallel-axis theorem)", self.lever_inertia_kgm2),
             ));
         }
         check("grip_stiffness_n_per_m", self.grip_stiffness_n_per_m, 0.0, 1e7, false)?;
@@ -218,7 +221,10 @@ impl PlantParams {
         check("rolling_coeff", self.rolling_coeff, 0.0, 1.0, false)?;
         check("gravity_m_s2", self.gravity_m_s2, 0.0, 100.0, false)?;
         if self.grip_frames[0] == self.grip_frames[1] {
-            return Err(format!("plant: grip_frames are both '{}'", self.grip_frames[0]));
+            return Err(SettingError::new(
+                "plant.grip_frames",
+                format!("both are '{}'; expected two different frames", self.grip_frames[0]),
+            ));
         }
         Ok(())
     }
@@ -303,13 +309,13 @@ fn lever_axes(theta: f64) -> (V3, V3) {
 impl<'m> Plant<'m> {
     /// Validates the parameters, finds the grip frames in `model` (they must move with a joint)
     /// and allocates all workspace.
-    pub fn new(model: &'m Model, params: PlantParams) -> Result<Self, String> {
+    pub fn new(model: &'m Model, params: PlantParams) -> Result<Self, SimError> {
         params.validate()?;
         let mut grip = [0usize; 2];
         for (s, name) in params.grip_frames.iter().enumerate() {
-            let k = model.frame_index(name).ok_or_else(|| format!("plant: the model has no frame '{name}'"))?;
+            let k = model.frame_index(name).ok_or_else(|| SimError::MissingFrame { frame: name.clone() })?;
             if model.frames()[k].parent.is_none() {
-                return Err(format!("plant: grip frame '{name}' is fixed to the world"));
+                return Err(SimError::FixedGripFrame { frame: name.clone() });
             }
             grip[s] = k;
         }
@@ -479,21 +485,21 @@ impl<'m> Plant<'m> {
     /// squares, minimal-norm steps from `q_guess` (rad, nq entries), joint limits kept by
     /// clamping) to 10⁻¹⁰ m. Errors when `q_guess` has the wrong length or a handle cannot be
     /// reached (residual > 10⁻⁸ m after 500 iterations).
-    pub fn initial_state(&mut self, lever_angles: [f64; 2], q_guess: &[f64]) -> Result<PlantState, String> {
+    pub fn initial_state(&mut self, lever_angles: [f64; 2], q_guess: &[f64]) -> Result<PlantState, SimError> {
         let model = self.model;
         let n = model.nq();
         if q_guess.len() != n {
-            return Err(format!("plant: q_guess has {} entries, the model needs {n}", q_guess.len()));
+            return Err(SimError::GuessLength { got: q_guess.len(), expected: n });
         }
         if !lever_angles.iter().chain(q_guess).all(|v| v.is_finite()) {
-            return Err("plant: lever angles and q_guess must be finite".into());
+            return Err(SimError::NonFiniteStart);
         }
         let targets =
             [V3::from(self.handle_point(0, lever_angles[0])), V3::from(self.handle_point(1, lever_angles[1]))];
         let lower: Vec<f64> = model.joints().iter().map(|j| j.limits.lower).collect();
         let upper: Vec<f64> = model.joints().iter().map(|j| j.limits.upper).collect();
         let mut q: Vec<f64> = q_guess.iter().enumerate().map(|(i, v)| v.clamp(lower[i], upper[i])).collect();
-        let de = |e: dynamics::DynamicsError| format!("plant: {e}");
+        let de = |source| SimError::Dynamics { during: "plant: start posture", source };
         let mut err = [f64::INFINITY; 2];
         for _ in 0..500 {
             dynamics::forward_kinematics(model, &mut self.data, &q).map_err(de)?;
@@ -509,7 +515,7 @@ impl<'m> Plant<'m> {
                     Matrix3::from_fn(|r, c| (0..n).map(|i| self.jac[(r, i)] * self.jac[(c, i)]).sum());
                 let lambda2 = 1e-8 + 1e-3 * err[s].min(0.1);
                 let Some(y) = (jjt + Matrix3::identity() * lambda2).cholesky().map(|ch| ch.solve(&e)) else {
-                    return Err(format!("plant: singular grip Jacobian for '{}'", self.params.grip_frames[s]));
+                    return Err(SimError::SingularGrip { frame: self.params.grip_frames[s].clone() });
                 };
                 for (i, d) in dq.iter_mut().enumerate() {
                     *d += (0..3).map(|r| self.jac[(r, i)] * y[r]).sum::<f64>();
@@ -525,11 +531,7 @@ impl<'m> Plant<'m> {
             }
         }
         if err[0] > 1e-8 || err[1] > 1e-8 {
-            return Err(format!(
-                "plant: the grips cannot reach the handles at lever angles {lever_angles:?} rad \
-                 (residuals {:.3e} m, {:.3e} m)",
-                err[0], err[1]
-            ));
+            return Err(SimError::Unreachable { lever_angles, residuals: err });
         }
         Ok(PlantState {
             t: 0.0,
@@ -610,7 +612,7 @@ mod tests {
                 _ => b.slope_deg = v,
             }
             let e = b.validate().unwrap_err();
-            assert!(e.contains(f), "{e}");
+            assert_eq!(e.key, format!("plant.{f}"), "{e}");
         }
         let back: PlantParams = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
         assert_eq!(back, p);
@@ -632,7 +634,7 @@ mod tests {
         let mut far = plant.params().clone();
         far.lever_length_m = 1.9;
         let mut plant = Plant::new(&model, far).unwrap();
-        assert!(plant.initial_state([0.0, 0.0], &q_guess(&model)).is_err());
+        assert!(matches!(plant.initial_state([0.0, 0.0], &q_guess(&model)), Err(SimError::Unreachable { .. })));
     }
 }
 

@@ -7,6 +7,7 @@
 //! `clutch_r/_l` (1 engaged, 0 free), `clutch_torque_r/_l` (N·m), `grip_force_r/_l` (N, on the
 //! hand), `grip_error_r/_l` (m), `phase` (1 push, 0 recovery), `joint_power` (Σ τ θ̇, W).
 
+use super::SimError;
 use super::controller::{Controller, ControllerParams, LeverSense, Phase, PhaseParams, PhaseSwitch};
 use super::matsuoka::OscillatorParams;
 use super::metrics::EffortMeter;
@@ -32,7 +33,7 @@ pub fn simulate(
     state: &mut PlantState,
     seconds: f64,
     output_every: usize,
-) -> Result<SimResult, String> {
+) -> Result<SimResult, SimError> {
     let model = plant.model();
     let n = model.nq();
     let dt = plant.params().dt_s;
@@ -67,7 +68,9 @@ pub fn simulate(
     let mut last_phase = controller.phase();
     for k in 0..=steps {
         let sense = LeverSense { angle: state.lever_angle, engaged };
-        let t = controller.step(&state.q, &state.qd, &sense, dt).map_err(|e| e.to_string())?;
+        let t = controller
+            .step(&state.q, &state.qd, &sense, dt)
+            .map_err(|source| SimError::Dynamics { during: "controller", source })?;
         tau.copy_from_slice(t);
         if controller.phase() == Phase::Push && last_phase == Phase::Recovery {
             pushes += 1;
@@ -80,7 +83,7 @@ pub fn simulate(
             engaged_steps += usize::from(engaged[0] || engaged[1]);
             worst_grip = worst_grip.max(i.grip_error[0]).max(i.grip_error[1]);
             if !state.q.iter().all(|v| v.is_finite()) {
-                return Err(format!("simulation diverged at t = {:.3} s", state.t));
+                return Err(SimError::Diverged { t_s: state.t });
             }
         }
         if k % every == 0 {
@@ -166,11 +169,10 @@ pub fn simulate(
 /// model) with the shoulder one straight arm above the axle and L_forearm + L_hand behind the lever
 /// pivot; levers of `lever_length_m`. Returns the two-arm model (ISB gravity) and the plant
 /// parameters ([`PlantParams::for_subject`]).
-pub fn sample_seating(height_m: f64, mass_kg: f64, lever_length_m: f64) -> Result<(Model, PlantParams), String> {
+pub fn sample_seating(height_m: f64, mass_kg: f64, lever_length_m: f64) -> Result<(Model, PlantParams), SimError> {
     let mut p = ArmModelParams::new(crate::types::Sex::Male, height_m, mass_kg);
     crate::synth::seat_subject(&mut p);
-    let mut model =
-        crate::model::urdf::load_str(&arm_urdf::arms_urdf(&p)?, "seating.urdf").map_err(|e| e.to_string())?;
+    let mut model = crate::model::urdf::load_str(&arm_urdf::arms_urdf(&p)?, "seating.urdf")?;
     model.set_gravity(nalgebra::Vector3::from(arm_urdf::GRAVITY));
     let params = PlantParams::for_subject(&p, lever_length_m);
     Ok((model, params))
@@ -194,7 +196,7 @@ pub fn posture_guess(model: &Model) -> Vec<f64> {
 /// elbow 40, 2; pronation 5, 0.1; wrist 3, 0.05), the paper's torque limits (shoulder ±25, elbow and
 /// forearm ±20, wrist ±10 N·m), oscillator lag 0.01 s. Returns it with the start state (lever at
 /// −0.28 rad, at rest).
-pub fn hand_tuned(plant: &mut Plant, model: &Model) -> Result<(ControllerParams, PlantState), String> {
+pub fn hand_tuned(plant: &mut Plant, model: &Model) -> Result<(ControllerParams, PlantState), SimError> {
     let g = posture_guess(model);
     let front = plant.initial_state([0.35; 2], &g)?.q;
     let back = plant.initial_state([-0.35; 2], &g)?.q;

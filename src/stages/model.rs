@@ -273,7 +273,7 @@ pub fn build_model(
 ) -> Result<BuiltModel, StageError> {
     mc.validate().map_err(StageError::new)?;
     let start = initial_params(subject, mc);
-    start.validate().map_err(StageError::new)?;
+    start.validate().map_err(|e| StageError::new(e.to_string()))?;
     let mut notes: Vec<String> = Vec::new();
     let (params, offsets) = match static_info {
         Some((trial, means, rows)) => {
@@ -288,7 +288,7 @@ pub fn build_model(
                 }
             }
             notes.push(format!("static trial {trial}: {rows} frames, {} markers present", means.len()));
-            let (p, o, n) = static_refine::refine(&markers, &start).map_err(StageError::new)?;
+            let (p, o, n) = static_refine::refine(&markers, &start).map_err(|e| StageError::new(e.to_string()))?;
             notes.extend(n);
             (p, o)
         }
@@ -303,8 +303,8 @@ pub fn build_model(
             (start.clone(), MarkerOffsets::default())
         }
     };
-    let urdf = arm_urdf::arms_urdf(&params).map_err(StageError::new)?;
-    let markers_toml = arm_urdf::arms_markers_toml(&params, &offsets).map_err(StageError::new)?;
+    let urdf = arm_urdf::arms_urdf(&params).map_err(|e| StageError::new(e.to_string()))?;
+    let markers_toml = arm_urdf::arms_markers_toml(&params, &offsets).map_err(|e| StageError::new(e.to_string()))?;
 
     let source = |configured: Option<f64>, refined: Option<f64>| {
         if configured.is_some() {

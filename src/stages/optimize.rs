@@ -117,10 +117,10 @@ impl OptimizeConfig {
         if !(self.init_spread.is_finite() && (0.0..=1.0).contains(&self.init_spread)) {
             return Err(format!("optimize.init_spread = {} must be within 0..1", self.init_spread));
         }
-        self.ga.validate()?;
-        self.cmaes.validate()?;
-        self.objective.validate()?;
-        self.genes.validate()
+        self.ga.validate().map_err(|e| e.to_string())?;
+        self.cmaes.validate().map_err(|e| e.to_string())?;
+        self.objective.validate().map_err(|e| e.to_string())?;
+        self.genes.validate().map_err(|e| e.to_string())
     }
 }
 
@@ -294,7 +294,11 @@ pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
 }
 
 /// Replays `params` from the setup's start for `seconds` (100 Hz output).
-pub fn replay(setup: &Setup, params: &ControllerParams, seconds: f64) -> Result<crate::sim::run::SimResult, String> {
+pub fn replay(
+    setup: &Setup,
+    params: &ControllerParams,
+    seconds: f64,
+) -> Result<crate::sim::run::SimResult, crate::sim::SimError> {
     let mut plant = Plant::new(&setup.model, setup.plant.clone())?;
     let mut ctrl = Controller::new(&setup.model, params.clone())?;
     let mut state = setup.start.clone();
