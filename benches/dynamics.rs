@@ -92,7 +92,7 @@ fn bench(c: &mut Criterion) {
 /// (ABA, spring grips, levers, clutch/ratchet), the hand-tuned set on the sample's seating.
 fn sim_step(c: &mut Criterion) {
     use propel::sim::{controller, plant, run};
-    let (model, params) = run::sample_seating(1.710, 57.6, 0.375).expect("seating");
+    let (model, params) = propel::sim::chair::sample_seating(1.710, 57.6, 0.375).expect("seating");
     let mut pl = plant::Plant::new(&model, params).expect("plant");
     let (cp, start) = run::hand_tuned(&mut pl, &model).expect("controller");
     let mut ctrl = controller::Controller::new(&model, cp).expect("controller");

@@ -247,7 +247,7 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
 /// simulation, 7 repeats from the same start: RESULT line `sim_step` (ns, median and min).
 pub fn bench_sim(steps: usize) -> Result<String, String> {
     use crate::sim::{controller, plant, run};
-    let (model, params) = run::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
+    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
     let mut pl = plant::Plant::new(&model, params).map_err(|e| e.to_string())?;
     let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
     let n = model.nq();
@@ -311,7 +311,7 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
         "cmaes" => Algorithm::Cmaes,
         other => return Err(format!("--algorithm {other:?}: expected ga or cmaes")),
     };
-    let (model, params) = run::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
+    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
     let mut pl = plant::Plant::new(&model, params.clone()).map_err(|e| e.to_string())?;
     let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
     let g = genome::Genome::new(&model, &genome::GeneConfig::default()).map_err(|e| e.to_string())?;

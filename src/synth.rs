@@ -15,9 +15,13 @@
 //!
 //! # Chair and lever placement (lab = ISB: X forward, Y up, Z right; origin on the floor)
 //!
+//! The simulator's chair ([`crate::sim::chair`]: its constants, the pivot placement and
+//! [`seat_subject`]), so the sample and the simulations share one geometry:
+//!
 //! * The lever pivot (the lever module's axle) is at (0, [`AXLE_HEIGHT_M`], ±z) with the
 //!   drive-wheel axle at the same height (wheel radius [`WHEEL_RADIUS_M`] = 0.3 m); the two
-//!   levers swing in the planes z = ±(shoulder half-width + [`LEVER_LATERAL_M`]).
+//!   levers swing in the planes z = ±(shoulder half-width + 0.02 m,
+//!   [`crate::sim::chair::LEVER_LATERAL_M`]).
 //! * Lever length (pivot to handle/grip point) = the subject's handle distance d.
 //! * Seat (the paper's procedure): the seat height puts the glenohumeral centre one straight
 //!   arm length (upper arm + forearm + hand to the grip point) above the axle height; the
@@ -96,6 +100,9 @@ use crate::model::{Model, markers, urdf};
 use crate::readers::c3d::{C3dEvent, C3dWriteSpec, write_c3d};
 use crate::readers::lever_force::{LeverForce, write_csv};
 use crate::series::{Channel, ChannelKind, Event, TimeSeries};
+use crate::sim::chair::{
+    AXLE_HEIGHT_M, CHAIR_MASS_KG, G, ROLLING_COEFF, SLOPE_DEG, WHEEL_RADIUS_M, lever_pivots, seat_subject,
+};
 use crate::types::Sex;
 use nalgebra::{DMatrix, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -154,22 +161,8 @@ pub const LEVER_MOMENT_OFFSET_NM: [f64; 3] = [0.05, -0.03, 0.02];
 pub const SYNC_OFFSET_S: f64 = 0.25;
 /// Sync pulse rises at this lever-sensor time (s).
 pub const SYNC_FORCE_TIME_S: f64 = 1.0;
-/// Lever pivot and drive-wheel axle height above the floor, m.
-pub const AXLE_HEIGHT_M: f64 = 0.30;
-/// Drive-wheel radius, m.
-pub const WHEEL_RADIUS_M: f64 = 0.30;
-/// Lever planes lie this far lateral of the shoulder centres, m.
-pub const LEVER_LATERAL_M: f64 = 0.02;
-/// Chair mass added to the user's, kg.
-pub const CHAIR_MASS_KG: f64 = 15.0;
-/// Rolling-resistance coefficient.
-pub const ROLLING_COEFF: f64 = 0.01;
-/// Slope the resistance corresponds to, degrees.
-pub const SLOPE_DEG: f64 = 6.0;
 /// Target wheel speed, rad/s.
 pub const WHEEL_SPEED_RAD_S: f64 = 2.0;
-/// Gravity magnitude, m/s².
-pub const G: f64 = 9.81;
 /// Lever angle at push onset / recovery onset, degrees.
 pub const LEVER_MIN_DEG: f64 = -16.0;
 pub const LEVER_MAX_DEG: f64 = 16.0;
@@ -302,16 +295,6 @@ fn mirror(v: V3) -> V3 {
     V3::new(v.x, v.y, -v.z)
 }
 
-/// Seats a subject in the sample chair (the paper's procedure, module docs): sets
-/// `thorax_position_m` so that the right shoulder centre is one straight arm (upper arm + forearm +
-/// hand) above the axle height and L_forearm + L_hand behind the lever pivot (x = 0), m.
-pub fn seat_subject(params: &mut ArmModelParams) {
-    let (lu, lf, lh) = (params.upper_arm().length_m, params.forearm().length_m, params.hand().length_m);
-    let sh = params.shoulder_r_m;
-    let shoulder = V3::new(-(lf + lh), AXLE_HEIGHT_M + lu + lf + lh, sh[2]);
-    params.thorax_position_m = [shoulder.x - sh[0], shoulder.y - sh[1], 0.0];
-}
-
 fn build_setup(sub: &SynthSubject) -> Result<Setup, String> {
     let mut params = ArmModelParams::new(Sex::Male, sub.height_m, sub.mass_kg);
     seat_subject(&mut params);
@@ -327,7 +310,7 @@ fn build_setup(sub: &SynthSubject) -> Result<Setup, String> {
     Ok(Setup {
         params,
         model,
-        pivot_r: V3::new(0.0, AXLE_HEIGHT_M, sh[2] + LEVER_LATERAL_M),
+        pivot_r: V3::from(lever_pivots(sh[2])[0]),
         lever_len: sub.handle_distance_m,
         shoulder_z: sh[2],
         f_res,

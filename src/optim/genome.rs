@@ -328,7 +328,7 @@ mod tests {
 
     #[test]
     fn mirrored_genome_shares_genes_between_arms_and_round_trips() {
-        let (model, params) = crate::sim::run::sample_seating(1.71, 57.6, 0.375).unwrap();
+        let (model, params) = crate::sim::chair::sample_seating(1.71, 57.6, 0.375).unwrap();
         let mut plant = crate::sim::plant::Plant::new(&model, params).unwrap();
         let (cp, _) = crate::sim::run::hand_tuned(&mut plant, &model).unwrap();
         let g = Genome::new(&model, &GeneConfig::default()).unwrap();

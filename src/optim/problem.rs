@@ -255,7 +255,8 @@ impl Problem<'_> {
 mod tests {
     use super::*;
     use crate::optim::genome::GeneConfig;
-    use crate::sim::run::{hand_tuned, sample_seating, simulate};
+    use crate::sim::chair::sample_seating;
+    use crate::sim::run::{hand_tuned, simulate};
 
     /// The problem's lean loop scores the hand-tuned set exactly as the trajectory-recording
     /// simulation ([`crate::sim::run::simulate`]) measures it (same steps, same integrals).

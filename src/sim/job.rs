@@ -2,9 +2,9 @@
 //! model in the chair, with its trajectory and metrics written to derived/<ID>/simulate/.
 //!
 //! The model is the subject's model stage output (derived/<ID>/model/model.urdf, ISB gravity). The
-//! plant starts from the sample chair ([`PlantParams::for_subject`] conventions): lever length =
-//! the subject's `handle_distance_m`, total mass = the subject's `mass_kg` + 15 kg, pivots at the
-//! axle height 0.30 m, x = 0, z = ±(the model's right shoulder centre z + 0.02 m); keys of
+//! plant starts from the chair ([`chair::plant_for_model`]): lever length = the subject's
+//! `handle_distance_m`, total mass = the subject's `mass_kg` + 15 kg, pivots at the axle height
+//! 0.30 m, x = 0, z = ±(the model's right shoulder centre z + 0.02 m); keys of
 //! pipeline.toml's `[simulate.plant]` override these for every run, and the params file's `[plant]`
 //! keys override those.
 //!
@@ -23,6 +23,7 @@
 //! where `<name>` is the params file's stem; written atomically.
 
 use super::SimError;
+use super::chair;
 use super::controller::{Controller, ControllerParams};
 use super::plant::{Plant, PlantParams};
 use super::run::{hand_tuned, posture_guess, simulate};
@@ -124,40 +125,19 @@ pub fn run_simulation(
     ))
 }
 
-/// The plant of `sub` in the sample chair (see the module docs): the subject's lever length and
-/// mass, pivots beside the model's shoulders; then pipeline.toml's `[simulate.plant]` keys and the
-/// keys of each `(table, origin)` of `extra` on top (errors name the origin).
+/// The plant of `sub` in the chair (see the module docs): [`chair::plant_for_model`] with the
+/// subject's mass and lever length, then pipeline.toml's `[simulate.plant]` keys and the keys of
+/// each `(table, origin)` of `extra` on top ([`PlantParams::with_overrides`]; errors name the
+/// origin).
 pub fn subject_plant(
     cfg: &Config,
     sub: &crate::config::Subject,
     model: &crate::model::Model,
     extra: &[(&toml::Table, String)],
 ) -> Result<PlantParams, SimError> {
-    let mut data = crate::dynamics::Data::new(model);
-    crate::dynamics::forward_kinematics(model, &mut data, &vec![0.0; model.nq()])
-        .map_err(|source| SimError::Dynamics { during: "chair: shoulder placement", source })?;
-    let sh =
-        model.joint_index("shoulder_elv_plane_r").ok_or(SimError::MissingJoint { joint: "shoulder_elv_plane_r" })?;
-    let z = data.o_mi[sh].translation.z.abs() + crate::synth::LEVER_LATERAL_M;
-    let mut plant_params = PlantParams {
-        pivot_m: [[0.0, crate::synth::AXLE_HEIGHT_M, z], [0.0, crate::synth::AXLE_HEIGHT_M, -z]],
-        lever_length_m: sub.handle_distance_m,
-        lever_com_m: 0.5 * sub.handle_distance_m,
-        total_mass_kg: sub.mass_kg + crate::synth::CHAIR_MASS_KG,
-        ..PlantParams::default()
-    };
-    plant_params.lever_inertia_kgm2 = plant_params.lever_mass_kg * sub.handle_distance_m.powi(2) / 3.0;
-    let base = (&cfg.simulate.plant, format!("{} [simulate.plant]", cfg.path.display()));
-    for (table, origin) in std::iter::once(&base).chain(extra.iter()) {
-        if table.is_empty() {
-            continue;
-        }
-        let mut t = toml::Table::try_from(&plant_params)?;
-        for (k, v) in table.iter() {
-            t.insert(k.clone(), v.clone());
-        }
-        plant_params = t.try_into().map_err(|source| SimError::PlantOverride { origin: origin.clone(), source })?;
-    }
-    plant_params.validate()?;
-    Ok(plant_params)
+    let base = format!("{} [simulate.plant]", cfg.path.display());
+    let overrides: Vec<(&toml::Table, &str)> = std::iter::once((&cfg.simulate.plant, base.as_str()))
+        .chain(extra.iter().map(|(t, origin)| (*t, origin.as_str())))
+        .collect();
+    chair::plant_for_model(model, sub.mass_kg, sub.handle_distance_m)?.with_overrides(&overrides)
 }

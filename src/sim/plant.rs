@@ -14,8 +14,8 @@
 //! # Levers
 //!
 //! Rigid, each pivoting on the wheel axle at [`PlantParams::pivot_m`] in its swing plane
-//! z = pivot z (the pivot axis is the lab Z axis), as in the shipped sample
-//! ([`crate::synth`]): lever axis x(θ) = (sin θ, cos θ, 0), θ from the vertical, positive =
+//! z = pivot z (the pivot axis is the lab Z axis), as in the chair ([`super::chair`], which the
+//! shipped sample uses too): lever axis x(θ) = (sin θ, cos θ, 0), θ from the vertical, positive =
 //! handle forward; handle point p_h = pivot + L x(θ); the handle moves along the tangent
 //! e_t = dx/dθ = (cos θ, −sin θ, 0). Inertia I_L about the pivot, mass m_L with its centre of
 //! mass on the lever axis c from the pivot (gravity torque m_L c gᵀe_t: an upright lever is an
@@ -90,12 +90,12 @@
 //! ([`crate::model`]'s policy); nothing here enforces the joint limits.
 
 use super::SimError;
+use super::chair;
 use super::clutch::{ClutchSolution, ClutchSystem};
 use crate::anthro::arm_urdf::ArmModelParams;
 use crate::dynamics::{self, Data, ExternalWrench};
 use crate::model::Model;
 use crate::settings::SettingError;
-use crate::synth::{AXLE_HEIGHT_M, CHAIR_MASS_KG, LEVER_LATERAL_M, ROLLING_COEFF, SLOPE_DEG, WHEEL_RADIUS_M};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -107,7 +107,7 @@ type V3 = Vector3<f64>;
 pub struct PlantParams {
     /// Integration step, s (0 < dt ≤ 0.001). Default 0.001.
     pub dt_s: f64,
-    /// Lever pivots (right, left) in the lab, m. Default: the sample's chair ([`crate::synth`]):
+    /// Lever pivots (right, left) in the lab, m. Default: the chair ([`super::chair`]):
     /// (0, 0.30, ±(shoulder half-width + 0.02)) for the paper's mean subject (1.710 m).
     pub pivot_m: [[f64; 3]; 2],
     /// Pivot to handle point, m. Default 0.375 (the paper's mean axle-to-handle distance).
@@ -151,35 +151,54 @@ impl Default for PlantParams {
 }
 
 impl PlantParams {
-    /// The sample chair ([`crate::synth`]) for a subject's arm model: pivots at axle height
-    /// 0.30 m, x = 0, z = ±(lab z of the right shoulder centre + 0.02 m); lever length
-    /// `lever_length_m` (m, the subject's handle distance); total mass = the subject's + 15 kg;
-    /// every other value as documented on the fields.
+    /// The chair ([`super::chair`]) for a subject's arm model: pivots on the axle beside the
+    /// shoulders ([`chair::lever_pivots`] of the lab z of the right shoulder centre); levers of
+    /// `lever_length_m` (m, the subject's handle distance), uniform rods; total mass = the
+    /// subject's + [`chair::CHAIR_MASS_KG`]; every other value as documented on the fields.
     pub fn for_subject(arm: &ArmModelParams, lever_length_m: f64) -> PlantParams {
         let r = &arm.thorax_rotation;
         let s = &arm.shoulder_r_m;
         let shoulder_z = arm.thorax_position_m[2] + r[2][0] * s[0] + r[2][1] * s[1] + r[2][2] * s[2];
-        let z = shoulder_z.abs() + LEVER_LATERAL_M;
         let lever_mass = 1.0;
+        let (lever_com_m, lever_inertia_kgm2) = chair::uniform_rod(lever_mass, lever_length_m);
         PlantParams {
             dt_s: 0.001,
-            pivot_m: [[0.0, AXLE_HEIGHT_M, z], [0.0, AXLE_HEIGHT_M, -z]],
+            pivot_m: chair::lever_pivots(shoulder_z),
             lever_length_m,
             lever_mass_kg: lever_mass,
-            lever_com_m: 0.5 * lever_length_m,
-            lever_inertia_kgm2: lever_mass * lever_length_m * lever_length_m / 3.0,
+            lever_com_m,
+            lever_inertia_kgm2,
             grip_stiffness_n_per_m: 2.0e4,
             grip_damping_ns_per_m: 120.0,
             grip_frames: ["grip_r".into(), "grip_l".into()],
             clutch_enabled: true,
             gear_ratio: 1.0,
-            wheel_radius_m: WHEEL_RADIUS_M,
-            total_mass_kg: arm.mass_kg + CHAIR_MASS_KG,
+            wheel_radius_m: chair::WHEEL_RADIUS_M,
+            total_mass_kg: arm.mass_kg + chair::CHAIR_MASS_KG,
             wheel_inertia_kgm2: 0.25,
-            slope_deg: SLOPE_DEG,
-            rolling_coeff: ROLLING_COEFF,
-            gravity_m_s2: crate::synth::G,
+            slope_deg: chair::SLOPE_DEG,
+            rolling_coeff: chair::ROLLING_COEFF,
+            gravity_m_s2: chair::G,
         }
+    }
+
+    /// These parameters with the keys of each override table on top, in order (each
+    /// `(table, origin)`: keys of [`PlantParams`]; `origin` names the file and table in errors;
+    /// empty tables are skipped), then validated ([`PlantParams::validate`]).
+    pub fn with_overrides(self, overrides: &[(&toml::Table, &str)]) -> Result<PlantParams, SimError> {
+        let mut params = self;
+        for (table, origin) in overrides {
+            if table.is_empty() {
+                continue;
+            }
+            let mut t = toml::Table::try_from(&params)?;
+            for (k, v) in table.iter() {
+                t.insert(k.clone(), v.clone());
+            }
+            params = t.try_into().map_err(|source| SimError::PlantOverride { origin: origin.to_string(), source })?;
+        }
+        params.validate()?;
+        Ok(params)
     }
 
     /// Checks every number; the error's key is `plant.<field>`, its message the value and the
@@ -551,10 +570,10 @@ mod tests_support {
     use super::*;
     use crate::model::urdf::load_str;
 
-    /// The sample's seating ([`crate::sim::run::sample_seating`]): shoulder one straight arm above the
-    /// axle height, forearm + hand behind the pivot.
+    /// The sample's seating ([`crate::sim::chair::sample_seating`]): shoulder one straight arm
+    /// above the axle height, forearm + hand behind the pivot.
     pub fn arm_setup() -> (Model, PlantParams) {
-        crate::sim::run::sample_seating(1.710, 57.6, 0.375).unwrap()
+        crate::sim::chair::sample_seating(1.710, 57.6, 0.375).unwrap()
     }
 
     /// The synth's IK start: shoulder elevation 10°, elbow 90°.

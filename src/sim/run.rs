@@ -11,9 +11,7 @@ use super::SimError;
 use super::controller::{Controller, ControllerParams, LeverSense, Phase, PhaseParams, PhaseSwitch};
 use super::matsuoka::OscillatorParams;
 use super::metrics::EffortMeter;
-use super::plant::PlantParams;
 use super::plant::{Plant, PlantState};
-use crate::anthro::arm_urdf::{self, ArmModelParams};
 use crate::model::Model;
 use crate::series::{Channel, ChannelKind, TimeSeries};
 use serde_json::json;
@@ -165,18 +163,9 @@ pub fn simulate(
     Ok(SimResult { trajectory: ts, effort, summary })
 }
 
-/// The shipped sample's seating (src/synth.rs): a subject of `height_m`, `mass_kg` (male de Leva
-/// model) with the shoulder one straight arm above the axle and L_forearm + L_hand behind the lever
-/// pivot; levers of `lever_length_m`. Returns the two-arm model (ISB gravity) and the plant
-/// parameters ([`PlantParams::for_subject`]).
-pub fn sample_seating(height_m: f64, mass_kg: f64, lever_length_m: f64) -> Result<(Model, PlantParams), SimError> {
-    let mut p = ArmModelParams::new(crate::types::Sex::Male, height_m, mass_kg);
-    crate::synth::seat_subject(&mut p);
-    let mut model = crate::model::urdf::load_str(&arm_urdf::arms_urdf(&p)?, "seating.urdf")?;
-    model.set_gravity(nalgebra::Vector3::from(arm_urdf::GRAVITY));
-    let params = PlantParams::for_subject(&p, lever_length_m);
-    Ok((model, params))
-}
+/// Moved to [`super::chair::sample_seating`]; re-exported here for the callers that still use
+/// this path.
+pub use super::chair::sample_seating;
 
 /// A start posture guess for the IK onto the handles: shoulder elevation 10°, elbow 90°.
 pub fn posture_guess(model: &Model) -> Vec<f64> {
@@ -262,7 +251,7 @@ mod tests {
     /// switch angles in every cycle, torques within the limits.
     #[test]
     fn hand_tuned_posture_controller_propels_the_chair() {
-        let (model, params) = sample_seating(1.710, 57.6, 0.375).unwrap();
+        let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).unwrap();
         let mut plant = Plant::new(&model, params).unwrap();
         let (cp, mut state) = hand_tuned(&mut plant, &model).unwrap();
         let lim = cp.limits.clone();

@@ -191,9 +191,7 @@ fn listed_settings(cfg: &TuneConfig, plant: &crate::sim::plant::PlantParams) -> 
 /// ratio and pivots shifted.
 pub fn apply(plant: &crate::sim::plant::PlantParams, s: &Setting) -> crate::sim::plant::PlantParams {
     let mut p = plant.clone();
-    p.lever_length_m = s.lever_length_m;
-    p.lever_com_m = 0.5 * s.lever_length_m;
-    p.lever_inertia_kgm2 = p.lever_mass_kg * s.lever_length_m.powi(2) / 3.0;
+    crate::sim::chair::set_rod_levers(&mut p, s.lever_length_m);
     p.gear_ratio = s.gear_ratio;
     for pv in p.pivot_m.iter_mut() {
         pv[0] += s.pivot_dx_m;

@@ -6,10 +6,10 @@ use propel::sim::controller::{Controller, LeverSense, PhaseSwitch};
 use propel::sim::plant::{Plant, PlantParams};
 use propel::types::Sex;
 
-/// The sample's seating (src/synth.rs) and its two-arm model with the marker set.
+/// The sample's seating (src/sim/chair.rs) and its two-arm model with the marker set.
 fn setup() -> (propel::model::Model, PlantParams) {
     let mut p = ArmModelParams::new(Sex::Male, 1.710, 57.6);
-    propel::synth::seat_subject(&mut p);
+    propel::sim::chair::seat_subject(&mut p);
     let mut model = propel::model::urdf::load_str(&arm_urdf::arms_urdf(&p).unwrap(), "sim.urdf").unwrap();
     let toml = arm_urdf::arms_markers_toml(&p, &MarkerOffsets::default()).unwrap();
     model.set_markers(&propel::model::markers::parse_markers(toml.as_bytes(), "m.toml").unwrap()).unwrap();
