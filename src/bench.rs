@@ -250,20 +250,14 @@ pub fn bench_sim(steps: usize) -> Result<String, String> {
     let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
     let mut pl = plant::Plant::new(&model, params).map_err(|e| e.to_string())?;
     let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
-    let n = model.nq();
-    let mut tau = vec![0.0; n];
     let mut times = Vec::new();
     let mut sink = 0.0;
     for _ in 0..7 {
         let mut ctrl = controller::Controller::new(&model, cp.clone()).map_err(|e| e.to_string())?;
         let mut st = start.clone();
-        let mut engaged = [false; 2];
         let t = Instant::now();
-        for _ in 0..steps.max(1) {
-            let s = controller::LeverSense { angle: st.lever_angle, engaged };
-            tau.copy_from_slice(ctrl.step(&st.q, &st.qd, &s, pl.params().dt_s).map_err(|e| e.to_string())?);
-            engaged = pl.step(&mut st, &tau).clutch_engaged;
-        }
+        // The simulation loop itself (no observer): `steps` plant steps, one more control step.
+        run::run_steps(&mut pl, &mut ctrl, &mut st, steps.max(1), &mut ()).map_err(|e| e.to_string())?;
         times.push(t.elapsed().as_nanos() as f64 / steps.max(1) as f64);
         sink += st.distance;
     }

@@ -21,14 +21,17 @@
 //!
 //! An evaluation builds its own plant and controller (a few small allocations per simulation, none
 //! per step) so evaluations are independent: the result depends only on the unit vector, never on
-//! which thread ran it or what ran before.
+//! which thread ran it or what ran before. It runs the simulator's one step loop
+//! ([`crate::sim::run::run_steps`]) with a lean observer (no trajectory), so its integrals are
+//! bit-identical to a recorded simulation's ([`crate::sim::run::simulate`]).
 
 use super::genome::Genome;
 use crate::model::Model;
 use crate::settings::SettingError;
-use crate::sim::controller::{Controller, ControllerParams, LeverSense, Phase};
+use crate::sim::controller::{Controller, ControllerParams, Phase};
 use crate::sim::metrics::EffortMeter;
 use crate::sim::plant::{Plant, PlantParams, PlantState};
+use crate::sim::run::{StepObserver, run_steps, step_count};
 use serde::{Deserialize, Serialize};
 
 /// Numerator of the criterion.
@@ -135,6 +138,54 @@ pub struct Problem<'m> {
 /// Most push onsets remembered for the cycle time (a 1 s horizon has a handful).
 const MAX_ONSETS: usize = 64;
 
+/// The fitness path's observer of the simulation loop ([`run_steps`]): the effort integrals, the
+/// push onsets (times and the postures at the last two) and the right lever's range, in fixed
+/// storage (nothing allocated per step, no trajectory).
+struct FitnessObserver {
+    meter: EffortMeter,
+    last_phase: Phase,
+    onsets: [f64; MAX_ONSETS],
+    n_onsets: usize,
+    q_prev_onset: Vec<f64>,
+    q_last_onset: Vec<f64>,
+    lever_lo: f64,
+    lever_hi: f64,
+}
+
+impl FitnessObserver {
+    fn new(n: usize, start_phase: Phase) -> Self {
+        FitnessObserver {
+            meter: EffortMeter::new(),
+            last_phase: start_phase,
+            onsets: [0.0; MAX_ONSETS],
+            n_onsets: 0,
+            q_prev_onset: vec![f64::NAN; n],
+            q_last_onset: vec![f64::NAN; n],
+            lever_lo: f64::INFINITY,
+            lever_hi: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl StepObserver for FitnessObserver {
+    fn control(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase) {
+        // Push onsets, the start counted when the run starts in a push (the start posture has
+        // the levers at the back, at rest: the start of a cycle).
+        if phase == Phase::Push && (self.last_phase == Phase::Recovery || k == 0) {
+            if self.n_onsets < MAX_ONSETS {
+                self.onsets[self.n_onsets] = state.t;
+            }
+            self.n_onsets += 1;
+            std::mem::swap(&mut self.q_prev_onset, &mut self.q_last_onset);
+            self.q_last_onset.copy_from_slice(&state.q);
+        }
+        self.last_phase = phase;
+        self.meter.add(state.t, tau, &state.qd, state.distance);
+        self.lever_lo = self.lever_lo.min(state.lever_angle[0]);
+        self.lever_hi = self.lever_hi.max(state.lever_angle[0]);
+    }
+}
+
 impl Problem<'_> {
     /// The controller of unit vector `u`.
     pub fn controller(&self, u: &[f64]) -> ControllerParams {
@@ -147,7 +198,9 @@ impl Problem<'_> {
         self.evaluate_params(params)
     }
 
-    /// Simulates `params` over the horizon and scores it (see the module docs).
+    /// Simulates `params` over the horizon ([`run_steps`], the loop [`crate::sim::run::simulate`]
+    /// runs) and scores it (see the module docs). Never fails: invalid parameters, a controller
+    /// failure or a divergence give an evaluation with `diverged` set and the divergence fitness.
     pub fn evaluate_params(&self, params: ControllerParams) -> Evaluation {
         let mut e = Evaluation {
             fitness: 10.0 * self.objective.penalty,
@@ -170,42 +223,13 @@ impl Problem<'_> {
         let mut state = self.start.clone();
         let n = self.model.nq();
         let dt = plant.params().dt_s;
-        let steps = (self.horizon_s / dt).round() as usize;
-        let mut meter = EffortMeter::new();
-        let mut tau = vec![0.0; n];
-        let mut engaged = [false; 2];
-        let mut last_phase = ctrl.phase();
-        let mut onsets = [0.0f64; MAX_ONSETS];
-        let mut n_onsets = 0usize;
-        let mut q_prev_onset = vec![f64::NAN; n];
-        let mut q_last_onset = vec![f64::NAN; n];
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for k in 0..=steps {
-            let sense = LeverSense { angle: state.lever_angle, engaged };
-            let Ok(t) = ctrl.step(&state.q, &state.qd, &sense, dt) else { return e };
-            tau.copy_from_slice(t);
-            let phase = ctrl.phase();
-            // Push onsets, the start counted when the run starts in a push (the start posture has
-            // the levers at the back, at rest: the start of a cycle).
-            if phase == Phase::Push && (last_phase == Phase::Recovery || k == 0) {
-                if n_onsets < MAX_ONSETS {
-                    onsets[n_onsets] = state.t;
-                }
-                n_onsets += 1;
-                std::mem::swap(&mut q_prev_onset, &mut q_last_onset);
-                q_last_onset.copy_from_slice(&state.q);
-            }
-            last_phase = phase;
-            meter.add(state.t, &tau, &state.qd, state.distance);
-            lo = lo.min(state.lever_angle[0]);
-            hi = hi.max(state.lever_angle[0]);
-            if k < steps {
-                engaged = plant.step(&mut state, &tau).clutch_engaged;
-                if !(state.q.iter().all(|v| v.is_finite()) && state.distance.is_finite()) {
-                    return e;
-                }
-            }
+        let steps = step_count(self.horizon_s, dt);
+        let mut obs = FitnessObserver::new(n, ctrl.phase());
+        if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
+            return e;
         }
+        let FitnessObserver { meter, onsets, n_onsets, q_prev_onset, q_last_onset, lever_lo: lo, lever_hi: hi, .. } =
+            obs;
         e.diverged = false;
         e.distance_m = meter.distance_m;
         e.work_abs_j = meter.work_abs_j;
@@ -285,6 +309,62 @@ mod tests {
         assert!((e.fitness - r.effort.work_abs_j / r.effort.distance_m).abs() < 1e-9 * e.fitness);
         // The right lever swept past both switch angles of the hand-tuned rule (±0.17 rad).
         assert!(e.lever_min_rad <= -0.17 && e.lever_max_rad >= 0.17, "{e:?}");
+    }
+
+    /// The fitness path and the recording simulation run the same loop: for the hand-tuned set and
+    /// sets around it (some of which fail), a fitness evaluation and a recorded simulation of the
+    /// same parameters give bit-identical effort integrals and distance, and fail together (the
+    /// uniformly drawn sets include divergences).
+    #[test]
+    fn fitness_and_recorded_simulation_are_bit_identical() {
+        use rand::{RngExt, SeedableRng};
+        let (model, params) = sample_seating(1.71, 57.6, 0.375).unwrap();
+        let mut plant = Plant::new(&model, params.clone()).unwrap();
+        let (cp, start) = hand_tuned(&mut plant, &model).unwrap();
+        let genome = Genome::new(&model, &GeneConfig::default()).unwrap();
+        let problem = Problem {
+            model: &model,
+            plant: params,
+            start: start.clone(),
+            genome: genome.clone(),
+            base: cp.clone(),
+            horizon_s: 0.6,
+            objective: ObjectiveConfig::default(),
+        };
+        let u0 = genome.encode(&cp);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut sets = vec![cp.clone()];
+        for spread in [0.02, 0.05, 0.1, 0.5] {
+            let u: Vec<f64> = u0.iter().map(|v| v + spread * (rng.random::<f64>() - 0.5)).collect();
+            sets.push(problem.controller(&u));
+        }
+        for _ in 0..4 {
+            let u: Vec<f64> = u0.iter().map(|_| rng.random::<f64>()).collect();
+            sets.push(problem.controller(&u));
+        }
+        let (mut ok, mut failed) = (0, 0);
+        for p in sets {
+            let e = problem.evaluate_params(p.clone());
+            let mut ctrl = Controller::new(&model, p).unwrap();
+            let mut st = start.clone();
+            match simulate(&mut plant, &mut ctrl, &mut st, problem.horizon_s, 7) {
+                Ok(r) => {
+                    assert!(!e.diverged);
+                    assert_eq!(e.work_abs_j, r.effort.work_abs_j);
+                    assert_eq!(e.work_positive_j, r.effort.work_positive_j);
+                    assert_eq!(e.torque_squared, r.effort.torque_squared);
+                    assert_eq!(e.distance_m, r.effort.distance_m);
+                    ok += 1;
+                }
+                Err(err) => {
+                    assert!(matches!(err, crate::sim::SimError::Diverged { .. }), "{err}");
+                    assert!(e.diverged && e.fitness == 10.0 * problem.objective.penalty, "{e:?}");
+                    failed += 1;
+                }
+            }
+        }
+        eprintln!("{ok} ran, {failed} diverged");
+        assert!(ok >= 2 && failed >= 1, "both outcomes should be covered: {ok} ran, {failed} diverged");
     }
 
     /// A controller that does nothing (all gains ~0, p = 0) lets the chair roll back down the 6°

@@ -212,6 +212,12 @@ impl<'m> Controller<'m> {
         &self.bank
     }
 
+    /// The joint torques of the last step (N·m, model order; zero before the first), as
+    /// [`Controller::step`] returned them.
+    pub fn torques(&self) -> &[f64] {
+        &self.tau
+    }
+
     /// The feedback inputs of the last step.
     pub fn feeds(&self) -> &[f64] {
         &self.feeds

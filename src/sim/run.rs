@@ -1,6 +1,13 @@
-//! One forward simulation: the plant ([`super::plant`]) driven by the controller
-//! ([`super::controller`]) at the plant's fixed step, the effort integrals ([`super::metrics`]) at
-//! every step, and the trajectory sampled at a configurable output rate.
+//! The simulation loop ([`run_steps`]): the plant ([`super::plant`]) driven by the controller
+//! ([`super::controller`]) at the plant's fixed step, one step at a time, with an observer
+//! ([`StepObserver`]) that sees every step. It is the only step loop: [`simulate`] runs it with
+//! a recording observer (the effort integrals ([`super::metrics`]) at every step, the trajectory
+//! sampled at a configurable output rate, a summary), the optimiser's fitness
+//! ([`crate::optim::problem::Problem::evaluate_params`]) with a lean one (integrals, push onsets,
+//! lever range; nothing allocated per step), so both measure the same motion bit for bit.
+//!
+//! Also here: the hand-tuned controller ([`hand_tuned`], [`posture_controller`]) and the start
+//! posture guess.
 //!
 //! Output channels (SI): `q.<joint>` (rad), `tau.<joint>` (N·m), `lever_angle_r/_l` (rad),
 //! `lever_rate_r/_l` (rad/s), `wheel_angle` (rad), `wheel_rate` (rad/s), `distance` (m),
@@ -11,10 +18,72 @@ use super::SimError;
 use super::controller::{Controller, ControllerParams, LeverSense, Phase, PhaseParams, PhaseSwitch};
 use super::matsuoka::OscillatorParams;
 use super::metrics::EffortMeter;
-use super::plant::{Plant, PlantState};
+use super::plant::{Plant, PlantState, StepInfo};
 use crate::model::Model;
 use crate::series::{Channel, ChannelKind, TimeSeries};
 use serde_json::json;
+
+/// What [`run_steps`] shows its observer of every step k = 0..=steps. Both hooks get the step
+/// index, the plant state, the joint torques the controller computed for this step (N·m, model
+/// order) and the controller's phase after its phase rule.
+pub trait StepObserver {
+    /// Step `k`, after the controller, before the plant: `state` is the state the torques were
+    /// computed from (time `state.t`).
+    fn control(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase);
+
+    /// Step `k` after the plant advanced `state` by dt with `tau`, `info` what the plant did; at
+    /// the last index (k = steps) the plant does not step: `info` is None and `state` is as
+    /// [`StepObserver::control`] saw it. Not called for a step whose state diverged.
+    fn stepped(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase, info: Option<&StepInfo>) {
+        let _ = (k, state, tau, phase, info);
+    }
+}
+
+/// Observes nothing (for timing the loop).
+impl StepObserver for () {
+    fn control(&mut self, _: usize, _: &PlantState, _: &[f64], _: Phase) {}
+}
+
+/// Plant steps of `seconds` at the step `dt_s` (both s): round(seconds / dt).
+pub fn step_count(seconds: f64, dt_s: f64) -> usize {
+    (seconds / dt_s).round() as usize
+}
+
+/// The simulation loop, the one every simulation and every fitness evaluation runs: for
+/// k = 0..=steps the controller computes the torques from the state (and the clutches engaged in
+/// the previous step), then, for k < steps, the plant advances the state by its dt with them.
+/// The observer sees every step ([`StepObserver`]). Errors: the controller refusing the state
+/// ([`SimError::Dynamics`]) or a diverged state, non-finite joint angles or distance after a
+/// plant step ([`SimError::Diverged`], at the state's time). Allocates nothing itself.
+pub fn run_steps<O: StepObserver + ?Sized>(
+    plant: &mut Plant,
+    controller: &mut Controller,
+    state: &mut PlantState,
+    steps: usize,
+    observer: &mut O,
+) -> Result<(), SimError> {
+    let dt = plant.params().dt_s;
+    let mut engaged = [false; 2];
+    for k in 0..=steps {
+        let sense = LeverSense { angle: state.lever_angle, engaged };
+        controller
+            .step(&state.q, &state.qd, &sense, dt)
+            .map_err(|source| SimError::Dynamics { during: "controller", source })?;
+        let (tau, phase) = (controller.torques(), controller.phase());
+        observer.control(k, state, tau, phase);
+        if k < steps {
+            let info = plant.step(state, tau);
+            engaged = info.clutch_engaged;
+            if !(state.q.iter().all(|v| v.is_finite()) && state.distance.is_finite()) {
+                return Err(SimError::Diverged { t_s: state.t });
+            }
+            observer.stepped(k, state, tau, phase, Some(&info));
+        } else {
+            observer.stepped(k, state, tau, phase, None);
+        }
+    }
+    Ok(())
+}
 
 /// What [`simulate`] returns.
 pub struct SimResult {
@@ -24,7 +93,118 @@ pub struct SimResult {
     pub summary: serde_json::Value,
 }
 
-/// Runs `seconds` of simulation from `state`, sampling every `output_every` steps.
+/// Scalar channels of the trajectory besides q and tau, in output order.
+const SCALARS: [&str; 15] = [
+    "lever_angle_r",
+    "lever_angle_l",
+    "lever_rate_r",
+    "lever_rate_l",
+    "wheel_angle",
+    "wheel_rate",
+    "distance",
+    "clutch_r",
+    "clutch_l",
+    "clutch_torque_r",
+    "clutch_torque_l",
+    "grip_error_r",
+    "grip_error_l",
+    "phase",
+    "joint_power",
+];
+
+/// The observer of [`simulate`]: the effort integrals at every step, the trajectory every
+/// `every` steps (the state after the step, the step's torques), the summary's counts.
+struct Recorder {
+    every: usize,
+    q_out: Vec<Vec<f64>>,
+    tau_out: Vec<Vec<f64>>,
+    scalars: Vec<Vec<f64>>,
+    grip_f: [Vec<[f64; 3]>; 2],
+    effort: EffortMeter,
+    /// The clutches of the last plant step.
+    engaged: [bool; 2],
+    worst_grip: f64,
+    engaged_steps: usize,
+    pushes: usize,
+    last_phase: Phase,
+}
+
+impl Recorder {
+    fn new(n: usize, rows: usize, every: usize, start_phase: Phase) -> Self {
+        Recorder {
+            every,
+            q_out: vec![Vec::with_capacity(rows); n],
+            tau_out: vec![Vec::with_capacity(rows); n],
+            scalars: vec![Vec::with_capacity(rows); SCALARS.len()],
+            grip_f: [Vec::with_capacity(rows), Vec::with_capacity(rows)],
+            effort: EffortMeter::new(),
+            engaged: [false; 2],
+            worst_grip: 0.0,
+            engaged_steps: 0,
+            pushes: 0,
+            last_phase: start_phase,
+        }
+    }
+}
+
+impl StepObserver for Recorder {
+    fn control(&mut self, _k: usize, state: &PlantState, tau: &[f64], phase: Phase) {
+        if phase == Phase::Push && self.last_phase == Phase::Recovery {
+            self.pushes += 1;
+        }
+        self.last_phase = phase;
+        self.effort.add(state.t, tau, &state.qd, state.distance);
+    }
+
+    fn stepped(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase, info: Option<&StepInfo>) {
+        if let Some(i) = info {
+            self.engaged = i.clutch_engaged;
+            self.engaged_steps += usize::from(self.engaged[0] || self.engaged[1]);
+            self.worst_grip = self.worst_grip.max(i.grip_error[0]).max(i.grip_error[1]);
+        }
+        if !k.is_multiple_of(self.every) {
+            return;
+        }
+        for (j, (q, t)) in state.q.iter().zip(tau).enumerate() {
+            self.q_out[j].push(*q);
+            self.tau_out[j].push(*t);
+        }
+        let i = info.copied().unwrap_or(StepInfo {
+            clutch_engaged: self.engaged,
+            clutch_torque: [0.0; 2],
+            ratchet_engaged: false,
+            ratchet_torque: 0.0,
+            grip_force: [[f64::NAN; 3]; 2],
+            grip_error: [f64::NAN; 2],
+        });
+        let power: f64 = tau.iter().zip(&state.qd).map(|(a, b)| a * b).sum();
+        let vals = [
+            state.lever_angle[0],
+            state.lever_angle[1],
+            state.lever_rate[0],
+            state.lever_rate[1],
+            state.wheel_angle,
+            state.wheel_rate,
+            state.distance,
+            f64::from(u8::from(i.clutch_engaged[0])),
+            f64::from(u8::from(i.clutch_engaged[1])),
+            i.clutch_torque[0],
+            i.clutch_torque[1],
+            i.grip_error[0],
+            i.grip_error[1],
+            if phase == Phase::Push { 1.0 } else { 0.0 },
+            power,
+        ];
+        for (c, v) in self.scalars.iter_mut().zip(vals) {
+            c.push(v);
+        }
+        self.grip_f[0].push(i.grip_force[0]);
+        self.grip_f[1].push(i.grip_force[1]);
+    }
+}
+
+/// Runs `seconds` of simulation from `state` ([`run_steps`]), sampling every `output_every`
+/// steps. Errors as [`run_steps`] (a divergence is [`SimError::Diverged`]).
 pub fn simulate(
     plant: &mut Plant,
     controller: &mut Controller,
@@ -35,93 +215,11 @@ pub fn simulate(
     let model = plant.model();
     let n = model.nq();
     let dt = plant.params().dt_s;
-    let steps = (seconds / dt).round() as usize;
+    let steps = step_count(seconds, dt);
     let every = output_every.max(1);
-    let rows = steps / every + 1;
-    let mut q_out = vec![Vec::with_capacity(rows); n];
-    let mut tau_out = vec![Vec::with_capacity(rows); n];
-    let names = [
-        "lever_angle_r",
-        "lever_angle_l",
-        "lever_rate_r",
-        "lever_rate_l",
-        "wheel_angle",
-        "wheel_rate",
-        "distance",
-        "clutch_r",
-        "clutch_l",
-        "clutch_torque_r",
-        "clutch_torque_l",
-        "grip_error_r",
-        "grip_error_l",
-        "phase",
-        "joint_power",
-    ];
-    let mut scalars = vec![Vec::with_capacity(rows); names.len()];
-    let mut grip_f = [Vec::with_capacity(rows), Vec::with_capacity(rows)];
-    let mut effort = EffortMeter::new();
-    let mut tau = vec![0.0; n];
-    let mut engaged = [false; 2];
-    let (mut worst_grip, mut engaged_steps, mut pushes) = (0.0f64, 0usize, 0usize);
-    let mut last_phase = controller.phase();
-    for k in 0..=steps {
-        let sense = LeverSense { angle: state.lever_angle, engaged };
-        let t = controller
-            .step(&state.q, &state.qd, &sense, dt)
-            .map_err(|source| SimError::Dynamics { during: "controller", source })?;
-        tau.copy_from_slice(t);
-        if controller.phase() == Phase::Push && last_phase == Phase::Recovery {
-            pushes += 1;
-        }
-        last_phase = controller.phase();
-        effort.add(state.t, &tau, &state.qd, state.distance);
-        let info = if k < steps { Some(plant.step(state, &tau)) } else { None };
-        if let Some(i) = &info {
-            engaged = i.clutch_engaged;
-            engaged_steps += usize::from(engaged[0] || engaged[1]);
-            worst_grip = worst_grip.max(i.grip_error[0]).max(i.grip_error[1]);
-            if !state.q.iter().all(|v| v.is_finite()) {
-                return Err(SimError::Diverged { t_s: state.t });
-            }
-        }
-        if k % every == 0 {
-            for j in 0..n {
-                q_out[j].push(state.q[j]);
-                tau_out[j].push(tau[j]);
-            }
-            let i = info.unwrap_or(super::plant::StepInfo {
-                clutch_engaged: engaged,
-                clutch_torque: [0.0; 2],
-                ratchet_engaged: false,
-                ratchet_torque: 0.0,
-                grip_force: [[f64::NAN; 3]; 2],
-                grip_error: [f64::NAN; 2],
-            });
-            let power: f64 = tau.iter().zip(&state.qd).map(|(a, b)| a * b).sum();
-            let vals = [
-                state.lever_angle[0],
-                state.lever_angle[1],
-                state.lever_rate[0],
-                state.lever_rate[1],
-                state.wheel_angle,
-                state.wheel_rate,
-                state.distance,
-                f64::from(u8::from(i.clutch_engaged[0])),
-                f64::from(u8::from(i.clutch_engaged[1])),
-                i.clutch_torque[0],
-                i.clutch_torque[1],
-                i.grip_error[0],
-                i.grip_error[1],
-                if controller.phase() == Phase::Push { 1.0 } else { 0.0 },
-                power,
-            ];
-            for (c, v) in scalars.iter_mut().zip(vals) {
-                c.push(v);
-            }
-            grip_f[0].push(i.grip_force[0]);
-            grip_f[1].push(i.grip_force[1]);
-        }
-    }
+    let mut rec = Recorder::new(n, steps / every + 1, every, controller.phase());
+    run_steps(plant, controller, state, steps, &mut rec)?;
+    let Recorder { mut q_out, mut tau_out, scalars, grip_f, effort, worst_grip, engaged_steps, pushes, .. } = rec;
     let len = q_out.first().map_or(scalars[0].len(), Vec::len);
     let mut ts = TimeSeries::new("simulation", 1.0 / (dt * every as f64), 0.0, len);
     for (j, joint) in model.joints().iter().enumerate() {
@@ -132,7 +230,7 @@ pub fn simulate(
         let t = std::mem::take(&mut tau_out[j]);
         ts.push(Channel::scalar(format!("tau.{}", joint.name), ChannelKind::Moment, "N·m", "N·m", t));
     }
-    for (name, v) in names.iter().zip(scalars) {
+    for (name, v) in SCALARS.iter().zip(scalars) {
         let (kind, unit) = match *name {
             n if n.starts_with("lever_angle") || n == "wheel_angle" => (ChannelKind::Angle, "rad"),
             n if n.ends_with("_rate") || n.starts_with("lever_rate") => (ChannelKind::AngularVelocity, "rad/s"),

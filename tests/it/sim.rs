@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 use propel::anthro::arm_urdf::{self, ArmModelParams, MarkerOffsets};
-use propel::sim::controller::{Controller, LeverSense, PhaseSwitch};
+use propel::sim::controller::{Controller, LeverSense, Phase, PhaseSwitch};
 use propel::sim::plant::{Plant, PlantParams};
 use propel::types::Sex;
 
@@ -53,6 +53,22 @@ fn plant_controller_and_ik_steps_do_not_allocate() {
     run(20);
     let ((), peak) = crate::alloc_count::peak_during(|| run(300));
     assert_eq!(peak, 0, "plant + controller steps allocated {peak} bytes");
+
+    // The simulation loop itself (the one the fitness path runs), with an observer that
+    // integrates the effort as the fitness observer does.
+    struct Effort(propel::sim::metrics::EffortMeter);
+    impl propel::sim::run::StepObserver for Effort {
+        fn control(&mut self, _: usize, s: &propel::sim::plant::PlantState, tau: &[f64], _: Phase) {
+            self.0.add(s.t, tau, &s.qd, s.distance);
+        }
+    }
+    let mut obs = Effort(propel::sim::metrics::EffortMeter::new());
+    let (r, peak) = crate::alloc_count::peak_during(|| {
+        propel::sim::run::run_steps(&mut plant, &mut ctrl, &mut state, 300, &mut obs)
+    });
+    r.unwrap();
+    assert_eq!(peak, 0, "the simulation loop allocated {peak} bytes");
+    assert!(obs.0.duration_s > 0.29, "{:?}", obs.0);
 
     // IK: warm frames on the model's own marker positions.
     let mut solver = propel::ik::IkSolver::new(&model, propel::ik::IkOptions::default());
