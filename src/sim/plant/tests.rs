@@ -1,0 +1,333 @@
+//! Tests of the plant ([`super`]): the sample's seating and two planar arms as fixtures, the
+//! parameters and the start posture, then the physics (energy conservation, the locked clutch
+//! against its analytic deceleration, the clutch and ratchet invariants under random torques).
+
+use super::*;
+use crate::model::urdf::load_str;
+
+/// The sample's seating ([`crate::sim::chair::sample_seating`]): shoulder one straight arm
+/// above the axle height, forearm + hand behind the pivot.
+fn arm_setup() -> (Model, PlantParams) {
+    crate::sim::chair::sample_seating(1.710, 57.6, 0.375).unwrap()
+}
+
+/// The synth's IK start: shoulder elevation 10°, elbow 90°.
+fn q_guess(model: &Model) -> Vec<f64> {
+    let mut q = vec![0.0; model.nq()];
+    for sfx in ["_r", "_l"] {
+        q[model.joint_index(&format!("shoulder_elv{sfx}")).unwrap()] = 10f64.to_radians();
+        q[model.joint_index(&format!("elbow_flex{sfx}")).unwrap()] = 90f64.to_radians();
+    }
+    q
+}
+
+/// Two planar 2-link arms (shoulder and elbow about Z, links of 0.3 m along −Y at q = 0,
+/// 2.0 and 1.5 kg) hanging in the levers' swing planes, with `grip_r` / `grip_l` at the
+/// forearm tips: a model whose mass matrix is never singular.
+fn planar_arms(z: f64) -> Model {
+    let arm = |sfx: &str, z: f64| {
+        format!(
+            r#"<joint name="sh{sfx}" type="revolute"><parent link="world"/><child link="ua{sfx}"/>
+             <origin xyz="-0.30 0.90 {z}"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+             <link name="ua{sfx}"><inertial><origin xyz="0 -0.15 0"/><mass value="2.0"/>
+             <inertia ixx="0.015" iyy="0.002" izz="0.015" ixy="0" ixz="0" iyz="0"/></inertial></link>
+             <joint name="el{sfx}" type="revolute"><parent link="ua{sfx}"/><child link="fa{sfx}"/>
+             <origin xyz="0 -0.30 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+             <link name="fa{sfx}"><inertial><origin xyz="0 -0.13 0"/><mass value="1.5"/>
+             <inertia ixx="0.011" iyy="0.0015" izz="0.011" ixy="0" ixz="0" iyz="0"/></inertial></link>
+             <joint name="gj{sfx}" type="fixed"><parent link="fa{sfx}"/><child link="grip{sfx}"/><origin xyz="0 -0.30 0"/></joint>
+             <link name="grip{sfx}"/>"#
+        )
+    };
+    let text = format!(r#"<robot name="planar"><link name="world"/>{}{}</robot>"#, arm("_r", z), arm("_l", -z));
+    let mut model = load_str(&text, "planar.urdf").unwrap();
+    model.set_gravity(V3::from(crate::model::GRAVITY_ISB));
+    model
+}
+
+#[test]
+fn defaults_validate_and_reject_bad_values() {
+    let p = PlantParams::default();
+    p.validate().unwrap();
+    assert!((p.pivot_m[0][2] - (0.5 * 0.23 * 1.710 + 0.02)).abs() < 1e-12);
+    assert_eq!(p.pivot_m[1][2], -p.pivot_m[0][2]);
+    for (f, v) in [("dt_s", 0.002), ("gear_ratio", 0.0), ("lever_inertia_kgm2", 0.01), ("slope_deg", f64::NAN)] {
+        let mut b = p.clone();
+        match f {
+            "dt_s" => b.dt_s = v,
+            "gear_ratio" => b.gear_ratio = v,
+            "lever_inertia_kgm2" => b.lever_inertia_kgm2 = v,
+            _ => b.slope_deg = v,
+        }
+        let e = b.validate().unwrap_err();
+        assert_eq!(e.key, format!("plant.{f}"), "{e}");
+    }
+    let back: PlantParams = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+    assert_eq!(back, p);
+}
+
+#[test]
+fn initial_state_puts_grips_on_handles() {
+    let (model, params) = arm_setup();
+    let mut plant = Plant::new(&model, params).unwrap();
+    let st = plant.initial_state([0.1, -0.2], &q_guess(&model)).unwrap();
+    let mut d = Data::new(&model);
+    dynamics::frames_forward_kinematics(&model, &mut d, &st.q).unwrap();
+    for (s, name) in ["grip_r", "grip_l"].iter().enumerate() {
+        let g = d.o_mf[model.frame_index(name).unwrap()].translation;
+        let h = V3::from(plant.handle_point(s, st.lever_angle[s]));
+        assert!((g - h).norm() < 1e-9, "{name}: {}", (g - h).norm());
+    }
+    // an unreachable handle is an error
+    let mut far = plant.params().clone();
+    far.lever_length_m = 1.9;
+    let mut plant = Plant::new(&model, far).unwrap();
+    assert!(matches!(plant.initial_state([0.0, 0.0], &q_guess(&model)), Err(SimError::Unreachable { .. })));
+}
+
+mod physics {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Runs the free swing for 5 s at step `dt`: (max |E − E0|, |E0|, max kinetic energy, max grip
+    /// error).
+    fn free_swing(dt: f64) -> (f64, f64, f64, f64) {
+        let (_, mut params) = arm_setup();
+        let model = planar_arms(params.pivot_m[0][2]);
+        params.clutch_enabled = false;
+        params.grip_damping_ns_per_m = 0.0;
+        params.rolling_coeff = 0.0;
+        params.dt_s = dt;
+        let mut plant = Plant::new(&model, params).unwrap();
+        let mut st = plant.initial_state([0.5, -0.4], &[0.5, 1.0, 0.5, 1.0]).unwrap();
+        let tau = vec![0.0; model.nq()];
+        let e0 = plant.energy(&st);
+        let steps = (5.0 / dt).round() as usize;
+        let (mut max_dev, mut max_t, mut max_err) = (0.0f64, 0.0f64, 0.0f64);
+        let mut d = Data::new(&model);
+        let il = plant.params().lever_inertia_kgm2;
+        for _ in 0..steps {
+            let info = plant.step(&mut st, &tau);
+            max_err = max_err.max(info.grip_error[0]).max(info.grip_error[1]);
+            assert!(!info.clutch_engaged[0] && !info.clutch_engaged[1] && info.clutch_torque == [0.0; 2]);
+            assert_eq!((st.wheel_rate, st.wheel_angle), (0.0, 0.0)); // parked on the ratchet
+            max_dev = max_dev.max((plant.energy(&st) - e0).abs());
+            let t_levers: f64 = st.lever_rate.iter().map(|w| 0.5 * il * w * w).sum();
+            max_t = max_t.max(dynamics::kinetic_energy(&model, &mut d, &st.q, &st.qd).unwrap() + t_levers);
+        }
+        (max_dev, e0.abs(), max_t, max_err)
+    }
+
+    /// Free swing (clutch off), no joint torques, no grip damping: arms + levers + springs
+    /// conserve energy (the wheel stays parked on the ratchet). Planar arms (see
+    /// [`planar_arms`]): the 7-DOF arms fall through the shoulder singularity without torques.
+    /// Semi-implicit Euler is first order: its energy error scales with dt.
+    #[test]
+    fn free_swing_conserves_energy() {
+        let (dev3, e0, t3, err3) = free_swing(1e-3);
+        let (dev4, _, t4, err4) = free_swing(1e-4);
+        eprintln!(
+            "energy: |E0| {e0:.3} J, peak T {t3:.3} J; max |dE| {dev3:.3e} J (dt 1 ms), {dev4:.3e} J (dt 0.1 ms); \
+             grip error {err3:.2e} / {err4:.2e} m"
+        );
+        assert!(t3 > 0.5, "the swing must move: peak kinetic energy {t3} J");
+        // relative to the total energy (datum: world origin), at the default 1 ms step
+        assert!(dev3 / e0 < 1e-4, "{}", dev3 / e0);
+        // relative to the energy that moves (peak kinetic), at 0.1 ms
+        assert!(dev4 / t4 < 1e-3, "{}", dev4 / t4);
+        // first order: ten times smaller step, about ten times smaller error
+        let ratio = dev3 / dev4;
+        assert!((5.0..20.0).contains(&ratio), "{ratio}");
+    }
+
+    /// The 7-DOF arms with conservative joint springs τ = −K (q − q0) (they keep the shoulders off
+    /// the singularity; the springs' ½ K |q − q0|² joins the energy), clutch off, no damping:
+    /// energy conserved with the real arm model's ABA, grip springs and levers.
+    #[test]
+    fn arm_model_with_joint_springs_conserves_energy() {
+        let (model, mut params) = arm_setup();
+        params.clutch_enabled = false;
+        params.grip_damping_ns_per_m = 0.0;
+        params.dt_s = 1e-4;
+        let dt = params.dt_s;
+        let mut plant = Plant::new(&model, params).unwrap();
+        let mut st = plant.initial_state([0.15, -0.1], &q_guess(&model)).unwrap();
+        st.lever_rate = [1.0, -0.8];
+        let q0 = st.q.clone();
+        let kj = 20.0;
+        let n = model.nq();
+        let mut tau = vec![0.0; n];
+        let total = |plant: &mut Plant, st: &PlantState| {
+            plant.energy(st) + st.q.iter().zip(&q0).map(|(q, a)| 0.5 * kj * (q - a) * (q - a)).sum::<f64>()
+        };
+        let e0 = total(&mut plant, &st);
+        let (mut max_dev, mut max_t) = (0.0f64, 0.0f64);
+        let mut d = Data::new(&model);
+        let il = plant.params().lever_inertia_kgm2;
+        for _ in 0..(2.0 / dt).round() as usize {
+            for i in 0..n {
+                tau[i] = -kj * (st.q[i] - q0[i]);
+            }
+            plant.step(&mut st, &tau);
+            max_dev = max_dev.max((total(&mut plant, &st) - e0).abs());
+            let t_levers: f64 = st.lever_rate.iter().map(|w| 0.5 * il * w * w).sum();
+            max_t = max_t.max(dynamics::kinetic_energy(&model, &mut d, &st.q, &st.qd).unwrap() + t_levers);
+        }
+        eprintln!("7-DOF energy: |E0| {:.3} J, peak T {max_t:.3} J, max |dE| {max_dev:.3e} J", e0.abs());
+        assert!(max_t > 0.01, "{max_t}");
+        assert!(max_dev / e0.abs() < 1e-4, "{}", max_dev / e0.abs());
+        assert!(max_dev / max_t < 1e-2, "{}", max_dev / max_t);
+    }
+
+    /// Clutches locked, arms detached (k = c = 0; planar arms hanging at rest), levers with their
+    /// centre of mass on the pivot: the chair decelerates at
+    /// a = −(F_s + F_rr) r² / (m r² + I_w + 2 I_L / G²), the levers' inertia reflected through G,
+    /// each clutch carries τ_c = −I_L α_W / G, and the ratchet holds the chair when it stops.
+    #[test]
+    fn locked_clutch_decelerates_at_the_analytic_rate() {
+        let (_, mut params) = arm_setup();
+        let model = planar_arms(params.pivot_m[0][2]);
+        params.grip_stiffness_n_per_m = 0.0;
+        params.grip_damping_ns_per_m = 0.0;
+        params.lever_com_m = 0.0;
+        params.lever_inertia_kgm2 = 0.05;
+        params.gear_ratio = 1.5;
+        let p = params.clone();
+        let mut plant = Plant::new(&model, params).unwrap();
+        // by hand from the parameters
+        let alpha = p.slope_deg.to_radians();
+        let f_res = p.total_mass_kg * p.gravity_m_s2 * (alpha.sin() + p.rolling_coeff * alpha.cos());
+        let r = p.wheel_radius_m;
+        let m_tot =
+            p.total_mass_kg * r * r + p.wheel_inertia_kgm2 + 2.0 * p.lever_inertia_kgm2 / (p.gear_ratio * p.gear_ratio);
+        let acc = -f_res * r / m_tot; // rad/s²
+        let w0 = 2.0;
+        let mut st = PlantState {
+            t: 0.0,
+            q: vec![0.0; 4],
+            qd: vec![0.0; 4],
+            lever_angle: [0.0; 2],
+            lever_rate: [w0 / p.gear_ratio; 2],
+            wheel_angle: 0.0,
+            wheel_rate: w0,
+            distance: 0.0,
+        };
+        let tau = [0.0; 4];
+        let t_stop = w0 / -acc;
+        let n_stop = (t_stop / p.dt_s).floor() as usize;
+        let mut worst_rate = 0.0f64;
+        for k in 1..=n_stop + 500 {
+            let info = plant.step(&mut st, &tau);
+            if k <= n_stop {
+                let expect = w0 + acc * k as f64 * p.dt_s;
+                worst_rate = worst_rate.max((st.wheel_rate - expect).abs());
+                assert_eq!(info.clutch_engaged, [true, true], "step {k}");
+                for c in info.clutch_torque {
+                    let expect_tau = -p.lever_inertia_kgm2 * acc / p.gear_ratio;
+                    assert!((c - expect_tau).abs() < 1e-9 * expect_tau, "{c} vs {expect_tau}");
+                }
+            } else if k > n_stop + 1 {
+                assert_eq!(st.wheel_rate, 0.0);
+                assert!(info.ratchet_engaged && info.ratchet_torque > 0.0);
+            }
+            assert_eq!(st.q, vec![0.0; 4]); // the hanging arms do not move
+        }
+        // distance: ω0² r / (2|α|) (the step's first-order position error is ω0 r dt / 2)
+        let d_expect = w0 * w0 * r / (2.0 * -acc);
+        eprintln!(
+            "deceleration {:.6} m/s², worst wheel-rate error {worst_rate:.2e} rad/s, distance {:.6} m vs {d_expect:.6} m",
+            acc * r,
+            st.distance
+        );
+        assert!(worst_rate < 1e-10, "{worst_rate}");
+        assert!((st.distance - d_expect).abs() < w0 * r * p.dt_s, "{} vs {d_expect}", st.distance);
+    }
+
+    /// Random bounded joint torques on the 7-DOF arms (on top of gravity compensation and a weak
+    /// posture hold, so the shoulders stay off their singularity): the clutch and ratchet
+    /// invariants hold at every step, the grip error stays bounded, nothing is NaN.
+    #[test]
+    fn random_torques_keep_the_invariants() {
+        let (model, params) = arm_setup();
+        let (dt, g) = (params.dt_s, params.gear_ratio);
+        // even runs on the paper's 6° slope, odd runs on level ground without rolling
+        // resistance (there the chair rolls and the clutches engage and release while moving)
+        let mut plants = [
+            Plant::new(&model, params.clone()).unwrap(),
+            Plant::new(&model, PlantParams { slope_deg: 0.0, rolling_coeff: 0.0, ..params }).unwrap(),
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(20261214);
+        let mut step_time = std::time::Duration::ZERO;
+        let mut d = Data::new(&model);
+        let n = model.nq();
+        let (mut engaged_steps, mut free_steps, mut max_err, mut max_speed) = (0usize, 0usize, 0.0f64, 0.0f64);
+        let tol = 1e-9;
+        // per joint of an arm (shoulder plane, elevation, rotation, elbow, pro/sup, wrist flex, dev):
+        // random torque amplitude (N·m, of the order of the paper's Table 1 ranges), posture-hold
+        // stiffness (N·m/rad) and damping (N·m·s/rad); the forearm and wrist joints move little
+        // inertia (~1e-3 kg·m²), and so does the difference of shoulder plane and rotation near
+        // the gimbal lock (these arms hang at about 11° elevation), so their gains stay small
+        // against the explicit step; the elevation torque stays well below what would push the
+        // shoulder through elevation 0 (the singular mass matrix)
+        const AMPLITUDE: [f64; 7] = [2.0, 3.0, 2.0, 8.0, 0.5, 0.5, 0.5];
+        const STIFF: [f64; 7] = [5.0, 40.0, 5.0, 15.0, 1.0, 1.0, 1.0];
+        const DAMP: [f64; 7] = [0.1, 2.0, 0.1, 1.0, 0.02, 0.02, 0.02];
+        for run in 0..20 {
+            let plant = &mut plants[run % 2];
+            let a = [rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2)];
+            let mut st = plant.initial_state(a, &q_guess(&model)).unwrap();
+            let q0 = st.q.clone();
+            let mut tau = vec![0.0; n];
+            let mut rand_tau = vec![0.0; n];
+            for k in 0..(2.0 / dt).round() as usize {
+                if k % (0.05 / dt).round() as usize == 0 {
+                    for (i, v) in rand_tau.iter_mut().enumerate() {
+                        *v = AMPLITUDE[i % 7] * rng.random_range(-1.0..1.0);
+                    }
+                }
+                let gq = dynamics::gravity_torques(&model, &mut d, &st.q).unwrap();
+                for i in 0..n {
+                    let j = i % 7;
+                    tau[i] = gq[i] - STIFF[j] * (st.q[i] - q0[i]) - DAMP[j] * st.qd[i] + rand_tau[i];
+                }
+                let t0 = std::time::Instant::now();
+                let info = plant.step(&mut st, &tau);
+                step_time += t0.elapsed();
+                let all = st.q.iter().chain(&st.qd).chain(&st.lever_angle).chain(&st.lever_rate);
+                assert!(all.chain([&st.wheel_angle, &st.wheel_rate]).all(|v| v.is_finite()), "run {run} step {k}");
+                assert!(st.wheel_rate >= -tol, "run {run} step {k}: wheel {}", st.wheel_rate);
+                for s in 0..2 {
+                    assert!(
+                        g * st.lever_rate[s] <= st.wheel_rate + tol * (1.0 + st.wheel_rate),
+                        "run {run} step {k}: {:?} {} {info:?}",
+                        st.lever_rate,
+                        st.wheel_rate
+                    );
+                    if info.clutch_engaged[s] {
+                        assert!(info.clutch_torque[s] >= 0.0);
+                        assert!(
+                            (g * st.lever_rate[s] - st.wheel_rate).abs() < tol * (1.0 + st.wheel_rate),
+                            "run {run} step {k}: {:?} {} {info:?}",
+                            st.lever_rate,
+                            st.wheel_rate
+                        );
+                        engaged_steps += 1;
+                    } else {
+                        assert_eq!(info.clutch_torque[s], 0.0);
+                        free_steps += 1;
+                    }
+                    max_err = max_err.max(info.grip_error[s]);
+                }
+                max_speed = max_speed.max(st.wheel_rate);
+            }
+        }
+        eprintln!(
+            "random: {engaged_steps} engaged / {free_steps} free lever-steps, max grip error {max_err:.2e} m, \
+             max wheel rate {max_speed:.3} rad/s, {:.1} µs per step",
+            step_time.as_secs_f64() * 1e6 / (20.0 * 2.0 / dt)
+        );
+        assert!(engaged_steps > 1000 && free_steps > 1000, "{engaged_steps} {free_steps}");
+        assert!(max_err < 0.01, "grip error {max_err} m");
+    }
+}
