@@ -171,11 +171,17 @@ fn compute_per_frame(dir: &Path) -> Result<String, String> {
         let mut solver = crate::ik::IkSolver::new(&model, cfg.ik.options());
         let mut totals = crate::ik::trial::IkTotals::default();
         let t = Instant::now();
-        crate::ik::trial::solve_series(&mut solver, &pre, &map, &mut totals)?;
+        crate::ik::trial::solve_series(&mut solver, &pre, &map, &mut totals).map_err(|e| e.to_string())?;
         t_ik.push(t.elapsed().as_nanos() as f64 / n);
         let t = Instant::now();
-        crate::stages::id::inverse_dynamics(&model, &ik, Some(&pre), Some(crate::types::Side::Right), &cfg.id)
-            .map_err(|e| e.to_string())?;
+        crate::kinetics::inverse_dynamics::inverse_dynamics(
+            &model,
+            &ik,
+            Some(&pre),
+            Some(crate::types::Side::Right),
+            &cfg.id,
+        )
+        .map_err(|e| e.to_string())?;
         t_id.push(t.elapsed().as_nanos() as f64 / n);
     }
     let (ik_med, ik_min) = median(t_ik);
@@ -329,7 +335,7 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
     }
     let search = Search::new(alg, 1, ga, cm, init);
     let t = Instant::now();
-    let out = crate::stages::optimize::run_search(&problem, search, None).map_err(|e| e.to_string())?;
+    let out = crate::optim::setup::run_search(&problem, search, |_| Ok::<(), String>(()))?;
     let wall = t.elapsed().as_secs_f64();
     let h = &out.search.history;
     let milestones: Vec<String> = (0..=10)

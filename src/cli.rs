@@ -344,18 +344,19 @@ fn dispatch(cli: Cli) -> i32 {
                     return EXIT_USAGE;
                 }
             };
-            let opts = RunOptions { stages: vec![stages::tune::NAME.to_string()], force };
+            let opts = RunOptions { stages: vec![stages::outputs::tune::STAGE.to_string()], force };
             let code = run_subjects(&cfg, &subs, &opts, quiet, &pool);
             if code != EXIT_OK {
                 return code;
             }
-            let dir = cfg.derived_dir().join(&subject).join(stages::tune::NAME);
-            if !quiet {
-                match std::fs::read_to_string(dir.join("settings.md")) {
+            if !quiet && let Some(s) = subs.first() {
+                let ctx = stages::StageCtx::new(&cfg, s);
+                let md = stages::outputs::tune::settings_md(&ctx);
+                match std::fs::read_to_string(&md) {
                     Ok(t) => print!("{t}"),
-                    Err(e) => eprintln!("error: {}: {e}", dir.join("settings.md").display()),
+                    Err(e) => eprintln!("error: {}: {e}", md.display()),
                 }
-                if let Ok(t) = std::fs::read_to_string(dir.join("recommendation.json")) {
+                if let Ok(t) = std::fs::read_to_string(stages::outputs::tune::recommendation(&ctx)) {
                     println!("{t}");
                 }
             }
@@ -363,7 +364,7 @@ fn dispatch(cli: Cli) -> i32 {
         }
         Command::Simulate { subject, params, seconds } => {
             let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
-            match crate::sim::job::run_simulation(&cfg, &subject, &params, seconds) {
+            match stages::simulate::run_simulation(&cfg, &subject, &params, seconds) {
                 Ok(text) => {
                     if !quiet {
                         println!("{text}");
@@ -431,55 +432,22 @@ fn dispatch(cli: Cli) -> i32 {
                     return EXIT_USAGE;
                 }
             };
-            // The group tables read envelopes and validate outputs: built when the run includes
-            // envelopes (every stage from envelopes on has it upstream).
-            let from = known.iter().position(|s| *s == stages::envelopes::NAME).unwrap_or(0);
-            let with_group = stages.is_empty()
-                || stages.iter().any(|s| known.iter().position(|k| k == s).is_some_and(|i| i >= from));
-            // The group report: when the run includes the report stage (after the group tables).
-            let with_report = stages.is_empty() || stages.iter().any(|s| s == stages::report::NAME);
             let opts = RunOptions { stages, force };
             let code = run_subjects(&cfg, &subs, &opts, quiet, &pool);
-            if code != EXIT_OK || !with_group {
-                return code;
-            }
-            // Group tables over all subjects of the config, once every subject's outputs exist.
-            match stages::group::run_group(&cfg, force) {
-                Ok(Some(s)) => {
-                    if !quiet {
-                        println!("group    {s}");
-                    }
-                }
-                Ok(None) => return EXIT_OK,
-                Err(e) => {
-                    eprintln!("group    FAILED: {e}");
-                    return EXIT_FAILED;
-                }
-            }
-            if !with_report {
-                return EXIT_OK;
-            }
-            match stages::group_report::run_group_report(&cfg, force) {
-                Ok(Some(s)) => {
-                    if !quiet {
-                        println!("group    {s}");
-                    }
-                    EXIT_OK
-                }
-                Ok(None) => EXIT_OK,
-                Err(e) => {
-                    eprintln!("group    FAILED: {e}");
-                    EXIT_FAILED
-                }
-            }
+            // The group stages over all subjects of the config, after them (blocked when a subject
+            // stage failed; waiting while some subject's outputs are missing).
+            let group = stages::run_group(&cfg, &opts, code == EXIT_OK);
+            let group_code = report_outcomes("group", &group, quiet);
+            if code != EXIT_OK { code } else { group_code }
         }
         Command::Status { subjects } => {
             let Some(cfg) = usage_ok(load_config(&cli.config)) else { return EXIT_USAGE };
             let Some(subs) = usage_ok(pick_subjects(&cfg, &subjects)) else { return EXIT_USAGE };
             let rows: Vec<(String, Vec<(&'static str, stages::Freshness)>)> =
                 subs.par_iter().map(|s| (s.id.clone(), stages::status_subject(&cfg, s))).collect();
+            let group = stages::status_group(&cfg, &rows.iter().map(|r| r.1.clone()).collect::<Vec<_>>());
             let mut any_failed = false;
-            for (id, st) in rows {
+            for (id, st) in rows.iter().chain(std::iter::once(&("group".to_string(), group))) {
                 println!("{id}");
                 for (stage, f) in st {
                     any_failed |= matches!(f, stages::Freshness::Failed(_));
@@ -520,7 +488,7 @@ fn dispatch(cli: Cli) -> i32 {
                 }
             }
             // The group tables and the group report depend on every subject.
-            for g in [stages::group::group_dir(&cfg), stages::group_report::group_report_dir(&cfg)] {
+            for g in [stages::outputs::group::dir(&cfg), stages::outputs::group_report::dir(&cfg)] {
                 if g.exists() {
                     if let Err(e) = std::fs::remove_dir_all(&g) {
                         eprintln!("error: cannot remove {}: {e}", g.display());
@@ -572,32 +540,57 @@ fn run_subjects(
     let mut failed = 0;
     let mut ran = 0;
     for (id, outcomes) in &results {
-        for o in outcomes {
-            match &o.action {
-                Action::Skipped => {}
-                Action::Ran(summary) => {
-                    ran += 1;
-                    if !quiet {
-                        println!("{id:<8} {:<12} done: {summary}", o.stage);
-                    }
-                }
-                Action::Failed(e) => {
-                    failed += 1;
-                    eprintln!("{id:<8} {:<12} FAILED: {e}", o.stage);
-                }
-                Action::BlockedBy(up) => {
-                    if !quiet {
-                        eprintln!("{id:<8} {:<12} not run: upstream {up} failed", o.stage);
-                    }
-                }
-            }
-        }
+        let (r, f) = print_outcomes(id, outcomes, quiet);
+        ran += r;
+        failed += f;
     }
     if !quiet {
         if ran == 0 && failed == 0 {
             println!("everything is fresh ({} subjects)", results.len());
         } else {
             println!("{ran} stages run, {failed} failed, {} subjects", results.len());
+        }
+    }
+    if failed > 0 { EXIT_FAILED } else { EXIT_OK }
+}
+
+/// Prints one scope's outcomes (a subject's or the group's); returns (stages run, failed).
+fn print_outcomes(scope: &str, outcomes: &[stages::StageOutcome], quiet: bool) -> (usize, usize) {
+    let (mut ran, mut failed) = (0, 0);
+    for o in outcomes {
+        match &o.action {
+            Action::Skipped => {}
+            Action::Ran(summary) => {
+                ran += 1;
+                if !quiet {
+                    println!("{scope:<8} {:<12} done: {summary}", o.stage);
+                }
+            }
+            Action::Failed(e) => {
+                failed += 1;
+                eprintln!("{scope:<8} {:<12} FAILED: {e}", o.stage);
+            }
+            Action::BlockedBy(up) => {
+                if !quiet {
+                    eprintln!("{scope:<8} {:<12} not run: upstream {up} failed", o.stage);
+                }
+            }
+            Action::Waiting(why) => {
+                if !quiet {
+                    println!("{scope:<8} {:<12} waiting: {why}", o.stage);
+                }
+            }
+        }
+    }
+    (ran, failed)
+}
+
+/// Prints the group's outcomes: what ran, what was fresh, what failed; the exit code.
+fn report_outcomes(scope: &str, outcomes: &[stages::StageOutcome], quiet: bool) -> i32 {
+    let (_, failed) = print_outcomes(scope, outcomes, quiet);
+    if !quiet {
+        for o in outcomes.iter().filter(|o| o.action == Action::Skipped) {
+            println!("{scope:<8} {:<12} fresh", o.stage);
         }
     }
     if failed > 0 { EXIT_FAILED } else { EXIT_OK }

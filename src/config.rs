@@ -29,7 +29,16 @@
 //!   sync_event = "sync"
 //! ```
 
+use crate::anthro::ModelConfig;
+use crate::cycles::CyclesConfig;
+use crate::ik::IkConfig;
+use crate::kinetics::{EnvelopesConfig, IdConfig};
+use crate::optim::{OptimizeConfig, TuneConfig};
+use crate::preprocess::PreprocessConfig;
+use crate::report::ReportConfig;
+use crate::settings::SettingError;
 use crate::types::{Interface, Sex, Side};
+use crate::validation::ValidateConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -65,23 +74,23 @@ pub struct Config {
     #[serde(default)]
     pub preprocess: PreprocessConfig,
     #[serde(default)]
-    pub model: crate::stages::model::ModelConfig,
+    pub model: ModelConfig,
     #[serde(default)]
-    pub ik: crate::stages::ik::IkConfig,
+    pub ik: IkConfig,
     #[serde(default)]
-    pub id: crate::stages::id::IdConfig,
+    pub id: IdConfig,
     #[serde(default)]
-    pub cycles: crate::stages::cycles::CyclesConfig,
+    pub cycles: CyclesConfig,
     #[serde(default)]
-    pub envelopes: crate::stages::envelopes::EnvelopesConfig,
+    pub envelopes: EnvelopesConfig,
     #[serde(default)]
-    pub optimize: crate::stages::optimize::OptimizeConfig,
+    pub optimize: OptimizeConfig,
     #[serde(default)]
-    pub validate: crate::stages::validate::ValidateConfig,
+    pub validate: ValidateConfig,
     #[serde(default)]
-    pub tune: crate::stages::tune::TuneConfig,
+    pub tune: TuneConfig,
     #[serde(default)]
-    pub report: crate::stages::report::ReportConfig,
+    pub report: ReportConfig,
     #[serde(default)]
     pub simulate: SimulateConfig,
     #[serde(default, rename = "subject")]
@@ -123,6 +132,18 @@ pub enum Axes {
     ZUp,
 }
 
+impl Axes {
+    /// The source-axis conversion (None = what the file says).
+    pub fn axis_map(self) -> Option<crate::series::AxisMap> {
+        use crate::series::AxisMap;
+        match self {
+            Axes::Auto => None,
+            Axes::Isb => Some(AxisMap::IDENTITY),
+            Axes::ZUp => AxisMap::from_forward_up((0, 1.0), (2, 1.0)),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct IngestConfig {
@@ -135,62 +156,6 @@ pub struct IngestConfig {
 impl Default for IngestConfig {
     fn default() -> Self {
         IngestConfig { axes: Axes::Auto, smartwheel_rate_hz: 240.0 }
-    }
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum GapFillMethod {
-    Cubic,
-    Linear,
-    None,
-}
-
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum CutoffMethod {
-    /// Cutoffs from this section.
-    Fixed,
-    /// Winter's residual analysis per channel, within [residual_fc_min_hz, residual_fc_max_hz].
-    Residual,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct PreprocessConfig {
-    /// Longest gap filled by interpolation, in s; longer gaps stay NaN.
-    pub max_gap_s: f64,
-    pub gap_fill: GapFillMethod,
-    /// Butterworth order of one pass (even); applied forward and backward (zero lag).
-    pub filter_order: usize,
-    /// Cutoff method; `fixed` uses the `*_cutoff_hz` keys below.
-    pub cutoff_method: CutoffMethod,
-    /// -3 dB cutoff of the zero-lag filter for markers, in Hz (0 = no filter).
-    pub marker_cutoff_hz: f64,
-    /// Cutoff for forces and moments, in Hz (0 = no filter).
-    pub force_cutoff_hz: f64,
-    /// Cutoff for angles (lever, wheel), in Hz (0 = no filter).
-    pub angle_cutoff_hz: f64,
-    pub residual_fc_min_hz: f64,
-    pub residual_fc_max_hz: f64,
-    /// Common output rate in Hz; 0 = the marker rate of each trial.
-    pub resample_hz: f64,
-}
-
-impl Default for PreprocessConfig {
-    fn default() -> Self {
-        PreprocessConfig {
-            max_gap_s: 0.1,
-            gap_fill: GapFillMethod::Cubic,
-            filter_order: 2,
-            cutoff_method: CutoffMethod::Fixed,
-            marker_cutoff_hz: 6.0,
-            force_cutoff_hz: 10.0,
-            angle_cutoff_hz: 10.0,
-            residual_fc_min_hz: 1.0,
-            residual_fc_max_hz: 20.0,
-            resample_hz: 0.0,
-        }
     }
 }
 
@@ -207,6 +172,23 @@ pub struct Subject {
     pub age_y: Option<f64>,
     #[serde(default, rename = "trial")]
     pub trials: Vec<Trial>,
+}
+
+impl Subject {
+    /// Trials of kind `propulsion`.
+    pub fn propulsion_trials(&self) -> impl Iterator<Item = &Trial> {
+        self.trials.iter().filter(|t| t.kind == TrialKind::Propulsion)
+    }
+
+    /// Propulsion trials with a marker file: the trials with joint angles and torques.
+    pub fn marker_trials(&self) -> impl Iterator<Item = &Trial> {
+        self.propulsion_trials().filter(|t| t.markers.is_some())
+    }
+
+    /// Propulsion trials on the lever.
+    pub fn lever_trials(&self) -> impl Iterator<Item = &Trial> {
+        self.propulsion_trials().filter(|t| t.interface == Interface::Lever)
+    }
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -281,6 +263,16 @@ impl Config {
         self.subjects.iter().find(|s| s.id == id)
     }
 
+    /// A section's setting error as a config error with the key's line.
+    fn invalid(&self, text: &str, e: SettingError) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.path.display().to_string(),
+            line: line_of_key(text, &e.key),
+            key: e.key,
+            message: e.message,
+        }
+    }
+
     fn validate(&self, text: &str) -> Result<(), ConfigError> {
         let err = |key: String, needle: &str, message: String| ConfigError::Invalid {
             path: self.path.display().to_string(),
@@ -340,37 +332,19 @@ impl Config {
                 }
             }
         }
-        let pp = &self.preprocess;
-        if pp.filter_order == 0 || !pp.filter_order.is_multiple_of(2) {
-            return Err(err("preprocess.filter_order".into(), "filter_order", "must be even and >= 2".into()));
-        }
-        for (name, v) in [
-            ("max_gap_s", pp.max_gap_s),
-            ("marker_cutoff_hz", pp.marker_cutoff_hz),
-            ("force_cutoff_hz", pp.force_cutoff_hz),
-            ("angle_cutoff_hz", pp.angle_cutoff_hz),
-            ("resample_hz", pp.resample_hz),
+        for r in [
+            self.preprocess.validate(),
+            self.model.validate(),
+            self.ik.validate(),
+            self.id.validate(),
+            self.cycles.validate(),
+            self.envelopes.validate(),
+            self.optimize.validate(),
+            self.validate.validate(),
+            self.tune.validate(),
+            self.report.validate(),
         ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(err(format!("preprocess.{name}"), name, format!("{v} must be >= 0")));
-            }
-        }
-        if let Err(m) = self.model.validate() {
-            return Err(err("model".into(), "[model]", m));
-        }
-        for (section, r) in [
-            ("ik", self.ik.validate()),
-            ("id", self.id.validate()),
-            ("cycles", self.cycles.validate()),
-            ("envelopes", self.envelopes.validate()),
-            ("optimize", self.optimize.validate()),
-            ("validate", self.validate.validate()),
-            ("tune", self.tune.validate()),
-            ("report", self.report.validate()),
-        ] {
-            if let Err(m) = r {
-                return Err(err(section.into(), &format!("[{section}]"), m));
-            }
+            r.map_err(|e| self.invalid(text, e))?;
         }
         if self.ingest.smartwheel_rate_hz.is_nan() || self.ingest.smartwheel_rate_hz <= 0.0 {
             return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));
@@ -382,6 +356,42 @@ impl Config {
 /// 1-based line of the first occurrence of `needle` in `text` (0 if absent).
 fn line_of(text: &str, needle: &str) -> usize {
     text.find(needle).map(|pos| text[..pos].matches('\n').count() + 1).unwrap_or(0)
+}
+
+/// 1-based line of a dotted key (`cycles.handrim.push_threshold`) in config text: the line of
+/// the key inside its deepest `[table]` header present, else the header's line, else 0.
+fn line_of_key(text: &str, key: &str) -> usize {
+    let parts: Vec<&str> = key.split('.').collect();
+    let line_at = |pos: usize| text[..pos].matches('\n').count() + 1;
+    for n in (1..parts.len()).rev() {
+        let header = format!("[{}]", parts[..n].join("."));
+        let Some(h) = text
+            .lines()
+            .scan(0, |off, l| {
+                let start = *off;
+                *off += l.len() + 1;
+                Some((start, l))
+            })
+            .find(|(_, l)| l.trim() == header)
+            .map(|(start, _)| start)
+        else {
+            continue;
+        };
+        let body_start = h + header.len();
+        let body_end = text[body_start..].find("\n[").map_or(text.len(), |e| body_start + e);
+        let mut off = body_start;
+        for l in text[body_start..body_end].split_inclusive('\n') {
+            let t = l.trim_start();
+            if let Some(rest) = t.strip_prefix(parts[n])
+                && rest.trim_start().starts_with('=')
+            {
+                return line_at(off + (l.len() - t.len()));
+            }
+            off += l.len();
+        }
+        return line_at(h);
+    }
+    0
 }
 
 #[cfg(test)]
@@ -424,6 +434,22 @@ handle_distance_m = 0.375
         let bad = OK.replace("marker_cutoff_hz = 8.0", "marker_cutof_hz = 8.0");
         let e = parse(&bad).unwrap_err().to_string();
         assert!(e.contains("marker_cutof_hz") && e.contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn section_errors_name_the_key_and_its_line() {
+        let bad = OK.replace("marker_cutoff_hz = 8.0", "marker_cutoff_hz = 8.0\nfilter_order = 3");
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("`preprocess.filter_order`"), "{e}");
+        let bad = format!("{OK}\n[cycles.handrim]\nsignal = \"mz\"\nmz_sign_left = 0.5\n");
+        let e = parse(&bad).unwrap_err().to_string();
+        let line = bad.lines().position(|l| l.starts_with("mz_sign_left")).unwrap() + 1;
+        assert!(e.contains(&format!("line {line}")) && e.contains("cycles.handrim.mz_sign_left"), "{e}");
+        // A key that is not written (its default fails against another key) names its table.
+        let bad = format!("{OK}\n[cycles.handrim]\npush_threshold = 1.0\n");
+        let e = parse(&bad).unwrap_err().to_string();
+        let line = bad.lines().position(|l| l == "[cycles.handrim]").unwrap() + 1;
+        assert!(e.contains(&format!("line {line}")) && e.contains("recovery_threshold"), "{e}");
     }
 
     #[test]

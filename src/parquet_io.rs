@@ -221,6 +221,12 @@ pub fn read_rows_of(
     Ok(ts)
 }
 
+/// Every row of only the named channels (those the file has), so a long trial's other columns
+/// are never loaded.
+pub fn read_channels(path: &Path, channels: &[&str]) -> Result<TimeSeries, ParquetIoError> {
+    read_rows_of(path, 0, usize::MAX, Some(channels))
+}
+
 /// Reads a whole file written by [`write_timeseries`] or [`SeriesWriter`].
 pub fn read_timeseries(path: &Path) -> Result<TimeSeries, ParquetIoError> {
     read_rows(path, 0, usize::MAX)

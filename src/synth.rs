@@ -303,7 +303,7 @@ fn build_setup(sub: &SynthSubject) -> Result<Setup, String> {
     let mut model = urdf::load_str(&text, "synth.urdf").map_err(|e| e.to_string())?;
     let mtoml = arm_urdf::arms_markers_toml(&params, &MarkerOffsets::default()).map_err(|e| e.to_string())?;
     let specs = markers::parse_markers(mtoml.as_bytes(), "synth.markers.toml").map_err(|e| e.to_string())?;
-    model.set_markers(&specs)?;
+    model.set_markers(&specs).map_err(|e| e.to_string())?;
     model.set_gravity(V3::from(arm_urdf::GRAVITY));
     let slope = SLOPE_DEG.to_radians();
     let f_res = (sub.mass_kg + CHAIR_MASS_KG) * G * (slope.sin() + ROLLING_COEFF * slope.cos());

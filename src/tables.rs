@@ -123,6 +123,14 @@ impl Table {
             ColumnData::Text(_) => None,
         }
     }
+    /// Value of float column `col` in the first row whose text column `key_col` equals `key`
+    /// (NaN when either is missing): a keyed lookup, e.g. `t.cell("joint", "elbow_flex_r",
+    /// "mean_tau_min_nm")`.
+    pub fn cell(&self, key_col: &str, key: &str, col: &str) -> f64 {
+        let row = self.texts(key_col).and_then(|v| v.iter().position(|x| x == key));
+        row.and_then(|r| self.floats(col).and_then(|v| v.get(r).copied())).unwrap_or(f64::NAN)
+    }
+
     /// A text column by name.
     pub fn texts(&self, name: &str) -> Option<&[String]> {
         match self.column(name)? {
@@ -290,6 +298,16 @@ impl Table {
 /// A CSV cell: quoted when it holds a comma, a quote or a line break.
 fn csv_text(t: &str) -> String {
     if t.contains([',', '"', '\n', '\r']) { format!("\"{}\"", t.replace('"', "\"\"")) } else { t.to_string() }
+}
+
+/// `m ± s` with `d` decimals (`m` alone without a finite SD, `–` without a finite mean): the one
+/// mean ± SD format of every table and page.
+pub fn fmt_pm(m: f64, s: f64, d: usize) -> String {
+    match (m.is_finite(), s.is_finite()) {
+        (true, true) => format!("{m:.d$} ± {s:.d$}"),
+        (true, false) => format!("{m:.d$}"),
+        _ => "–".into(),
+    }
 }
 
 /// Mean and sample standard deviation (n − 1) of the finite values; (NaN, NaN) without any,

@@ -5,6 +5,9 @@
 /// An error of the anthropometric model ([`super::arm_urdf`], [`super::static_refine`]).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AnthroError {
+    /// A `[model]` value out of range.
+    #[error(transparent)]
+    Setting(#[from] crate::settings::SettingError),
     /// A number of [`super::ArmModelParams`] outside its range (or not finite).
     #[error("arm model: {field} = {value} is outside {lo}..{hi}")]
     OutOfRange { field: &'static str, value: f64, lo: f64, hi: f64 },

@@ -8,14 +8,19 @@
 //! * [`static_refine`]: segment lengths, thorax pose, shoulder centres and marker
 //!   offsets measured from a static trial.
 //!
-//! The `model` stage (`crate::stages::model`) ties them together. Errors: [`AnthroError`].
+//! * [`subject_model`]: the `[model]` section and the subject's model built from it, the body
+//!   and the static trial's marker means.
+//!
+//! The `model` stage reads the static trial and writes the files. Errors: [`AnthroError`].
 
 pub mod arm_urdf;
 pub mod deleva;
 mod error;
 pub mod static_refine;
+pub mod subject_model;
 
 pub use arm_urdf::{ArmModelParams, MarkerDef, MarkerOffsets, arms_markers_toml, arms_urdf};
 pub use deleva::{Segment, SegmentParams, segment};
 pub use error::AnthroError;
 pub use static_refine::refine;
+pub use subject_model::ModelConfig;

@@ -18,7 +18,8 @@
 
 /// The acceptance rule of [`detect_cycles`]. Thresholds are in the unit of the signal; durations
 /// in s. `min_*` bounds are inclusive (`>=`), `max_*` bounds too (`<=`); `None` means unbounded.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct CycleRule {
     /// A push starts at the first sample `>= push_threshold` (signal unit).
     pub push_threshold: f64,
@@ -51,6 +52,13 @@ impl CycleRule {
         min_push_peak: Some(45.0),
         max_push_peak: None,
     };
+}
+
+impl Default for CycleRule {
+    /// [`CycleRule::KTK_TUTORIAL`].
+    fn default() -> Self {
+        CycleRule::KTK_TUTORIAL
+    }
 }
 
 /// One detected cycle. Times in s on the time base of the signal (`start_s + index / rate_hz`).

@@ -25,7 +25,8 @@ use super::detect::Cycle;
 use crate::signal::butterworth::filtfilt_nan_segments;
 
 /// Parameters of [`handrim_contacts`]. Lengths in m, speeds in rad/s, times in s, `cutoff_hz` in Hz.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct KinematicRule {
     /// Smallest hand–axle distance in the X–Y plane that counts as on the rim (m).
     pub min_radius_m: f64,

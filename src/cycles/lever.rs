@@ -25,7 +25,8 @@
 use super::detect::Cycle;
 
 /// Parameters of [`lever_cycles`]: velocity in rad/s, force in N, durations in s.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct LeverRule {
     /// A drive sample needs `θ̇ >= min_velocity_rad_s` (rad/s, > 0).
     pub min_velocity_rad_s: f64,

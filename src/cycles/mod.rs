@@ -1,6 +1,8 @@
-//! Push/recovery cycles of wheelchair propulsion: pure functions on slices (SI units, NaN for
-//! missing samples), with no stage wiring.
+//! Push/recovery cycles of wheelchair propulsion: pure functions on slices and series (SI units,
+//! NaN for missing samples), with no stage wiring.
 //!
+//! - [`trial`]: the cycles and statistics of one recorded trial by the rule of its interface
+//!   (lever, SmartWheel kinetics, markers only), configured by [`config`] (`[cycles]`).
 //! - [`detect`]: threshold cycle detection on a kinetic signal (|F| in N, |Mz| in N·m) with the
 //!   semantics of Kinetics Toolkit's `cycles.detect_cycles` (hysteresis, per-phase minimum and
 //!   maximum durations, push peak bounds; a cycle ends at the next upward crossing even when the
@@ -15,15 +17,31 @@
 //! Every function returns the cycle times in s on the time base `start_s + index / rate_hz` of the
 //! slice it was given.
 
+pub mod config;
 pub mod detect;
 pub mod kinematic;
 pub mod lever;
 pub mod offsets;
 pub mod stats;
+pub mod trial;
 
+pub use config::{CyclesConfig, HandrimConfig, HandrimSignal, KinematicConfig};
 pub use detect::{Cycle, CycleRule, detect_cycles};
 pub use kinematic::{ContactTrace, KinematicRule, contact_trace, handrim_contacts};
+pub use lever::LeverRule;
 pub use offsets::{fit_offsets, remove_offsets, subtract_offsets};
+
+/// What can go wrong finding a trial's cycles.
+#[derive(Debug, thiserror::Error)]
+pub enum CyclesError {
+    /// The trial's series lacks a channel its rule needs (named with backticks).
+    #[error("no {0} channel")]
+    NoChannel(String),
+    #[error("{0}: cycle statistics have no `all` row")]
+    NoAllRow(String),
+    #[error(transparent)]
+    Table(#[from] crate::tables::TableError),
+}
 
 /// Resamples the part of `signal` (sampled at `rate_hz` Hz, first sample at `start_s` s) between
 /// `cycle_start_s` and `cycle_end_s` (s) on `n_points` points at `k / n_points` of the cycle,

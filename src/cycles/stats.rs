@@ -236,6 +236,44 @@ pub fn curves_table(
     Ok(t)
 }
 
+/// Group cycle statistics: per metric of [`METRICS`] (the first [`SUMMARISED`]; the metric name
+/// carries the unit, e.g. `cycle_time_s`) the mean ± SD over the subjects' means (each subject's
+/// stats table's `all` row), `n_subjects` (with a finite value), the paper's value where it gives
+/// one ([`crate::paper::CYCLE`]) and one column per subject. `subjects`: (subject, stats table).
+pub fn group_cycle_stats(subjects: &[(String, Table)]) -> Result<Table, super::CyclesError> {
+    let mut per_subject: Vec<Vec<f64>> = Vec::new();
+    for (sid, t) in subjects {
+        let row = t
+            .texts("trial")
+            .and_then(|v| v.iter().position(|x| x == "all"))
+            .ok_or_else(|| super::CyclesError::NoAllRow(sid.clone()))?;
+        per_subject.push(
+            METRICS
+                .iter()
+                .take(SUMMARISED)
+                .map(|m| t.floats(&format!("mean_{m}")).and_then(|v| v.get(row).copied()).unwrap_or(f64::NAN))
+                .collect(),
+        );
+    }
+    let metrics: Vec<&str> = METRICS.iter().take(SUMMARISED).copied().collect();
+    let ms: Vec<(usize, (f64, f64))> = (0..metrics.len())
+        .map(|k| {
+            let v: Vec<f64> = per_subject.iter().map(|s| s[k]).collect();
+            (v.iter().filter(|x| x.is_finite()).count(), mean_sd(&v))
+        })
+        .collect();
+    let mut t = Table::new("Cycle statistics: mean ± SD over subjects' means (units in the metric names)");
+    t.add_text("metric", metrics.iter().map(|m| m.to_string()).collect())?;
+    t.add_int("n_subjects", ms.iter().map(|m| m.0 as i64).collect())?;
+    t.add_float("mean", ms.iter().map(|m| m.1.0).collect())?;
+    t.add_float("sd", ms.iter().map(|m| m.1.1).collect())?;
+    t.add_float("paper", metrics.iter().map(|m| crate::paper::cycle_value(m).unwrap_or(f64::NAN)).collect())?;
+    for ((sid, _), vals) in subjects.iter().zip(&per_subject) {
+        t.add_float(sid, vals.clone())?;
+    }
+    Ok(t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -289,5 +327,21 @@ mod tests {
         let p = t.floats("percent").unwrap();
         assert_eq!((p[0], p[100]), (0.0, 100.0));
         assert!(value_at(&x, 100.0, 0.0, 1.2).is_nan() && value_at(&x, 100.0, 0.0, -0.1).is_nan());
+    }
+
+    #[test]
+    fn cycle_stats_over_subject_means() {
+        let mk = |ct: f64| {
+            let mut t = Table::new("s");
+            t.add_text("trial", vec!["p".into(), "all".into()]).unwrap();
+            t.add_float("mean_cycle_time_s", vec![99.0, ct]).unwrap();
+            t
+        };
+        let t = group_cycle_stats(&[("A".into(), mk(0.8)), ("B".into(), mk(1.0))]).unwrap();
+        assert_eq!(t.texts("metric").unwrap()[0], "cycle_time_s");
+        assert!((t.floats("mean").unwrap()[0] - 0.9).abs() < 1e-12);
+        assert_eq!(t.floats("paper").unwrap()[0], 0.9);
+        assert_eq!(t.floats("A").unwrap()[0], 0.8);
+        assert_eq!(t.floats("n_subjects").unwrap()[1], 0.0); // push_time_s absent
     }
 }

@@ -101,7 +101,7 @@ fn run(urdf_path: &Path, iters: usize) -> Result<String, String> {
                 .collect();
         }
         let specs: Vec<MarkerSpec> = names.iter().map(|n| MarkerSpec::new(n, n, [0.0; 3])).collect();
-        model.set_markers(&specs)?;
+        model.set_markers(&specs).map_err(|e| e.to_string())?;
     }
     let label = urdf_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let n = model.nq();

@@ -10,7 +10,7 @@
 //! frame after the reader's axis conversion (`--axes isb` keeps the file's axes as they are).
 
 use super::trial::{IkTotals, map_markers, solve_series};
-use super::{IkOptions, IkSolver};
+use super::{IkError, IkOptions, IkSolver};
 use crate::model::markers::{MarkerSpec, parse_markers, sidecar_path};
 use crate::readers::{ReadOptions, read_path};
 use crate::series::{ChannelKind, Samples};
@@ -34,42 +34,35 @@ pub struct IkFileJob<'a> {
 }
 
 /// Runs IK on a file and writes the result; returns the summary text (per-marker RMS residuals).
-pub fn run_ik_file(job: &IkFileJob) -> Result<String, String> {
-    let mut model = crate::model::urdf::load_str(
-        &std::fs::read_to_string(job.urdf).map_err(|e| format!("{}: {e}", job.urdf.display()))?,
-        &job.urdf.display().to_string(),
-    )
-    .map_err(|e| e.to_string())?;
+pub fn run_ik_file(job: &IkFileJob) -> Result<String, IkError> {
+    let text = std::fs::read_to_string(job.urdf).map_err(|source| IkError::Io { path: job.urdf.into(), source })?;
+    let mut model = crate::model::urdf::load_str(&text, &job.urdf.display().to_string())?;
     let mpath = job.markers.map(Path::to_path_buf).unwrap_or_else(|| sidecar_path(job.urdf));
-    let bytes = std::fs::read(&mpath).map_err(|e| format!("{}: {e} (give --markers)", mpath.display()))?;
-    let specs = parse_markers(&bytes, &mpath.display().to_string()).map_err(|e| e.to_string())?;
-    model.set_markers(&specs).map_err(|e| format!("{}: {e}", mpath.display()))?;
+    let bytes = std::fs::read(&mpath).map_err(|source| IkError::NoMarkerFile { path: mpath.clone(), source })?;
+    let specs = parse_markers(&bytes, &mpath.display().to_string())?;
+    model.set_markers(&specs).map_err(|source| IkError::Markers { path: mpath.clone(), source })?;
     let ext = job.out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     if ext != "mot" && ext != "csv" {
-        return Err(format!("{}: the output must end in .mot or .csv", job.out.display()));
+        return Err(IkError::OutputKind(job.out.into()));
     }
-    let rec = read_path(job.input, &job.read).map_err(|e| e.to_string())?;
+    let rec = read_path(job.input, &job.read)?;
     let lab = rec
         .streams
         .iter()
         .find(|s| s.channels.iter().any(|c| c.kind == ChannelKind::Marker && matches!(c.samples, Samples::Point(_))))
-        .ok_or_else(|| format!("{}: no marker stream", job.input.display()))?;
+        .ok_or_else(|| IkError::NoMarkerStream(job.input.into()))?;
     let local;
     let ts = match &job.thorax {
         Some(t) => {
             local = super::thorax::to_thorax_frame(lab, [0, 1, 2, 3].map(|k| t[k].as_str()))
-                .map_err(|e| format!("{}: {e}", job.input.display()))?;
+                .map_err(|e| e.in_file(job.input))?;
             &local
         }
         None => lab,
     };
     let map = map_markers(&model, ts, &job.aliases);
     if map.iter().all(Option::is_none) {
-        return Err(format!(
-            "{}: none of the model's {} markers is in the recording (names differ? use --map MODEL=LABEL)",
-            job.input.display(),
-            model.markers().len()
-        ));
+        return Err(IkError::NoMarkerMatched { path: job.input.into(), markers: model.markers().len() });
     }
     let mut solver = IkSolver::new(&model, job.options);
     let mut totals = IkTotals::default();
@@ -102,8 +95,8 @@ pub fn run_ik_file(job: &IkFileJob) -> Result<String, String> {
         }
         s
     };
-    crate::atomic::write_with(job.out, |tmp| std::fs::write(tmp, text.as_bytes()))
-        .map_err(|e| format!("{}: {e}", job.out.display()))?;
+    crate::atomic::write_bytes(job.out, text.as_bytes())
+        .map_err(|source| IkError::Io { path: job.out.into(), source })?;
     Ok(summary(&solver, &totals, &map, ts, job.out))
 }
 

@@ -25,6 +25,7 @@
 //! other, or IJ, C7 and the PX/T8 midpoint nearly collinear), has no thorax frame: every marker
 //! is NaN in that frame. Nothing is interpolated.
 
+use super::IkError;
 use super::trial::marker_label;
 use crate::series::{Channel, ChannelKind, Samples, TimeSeries};
 
@@ -130,14 +131,14 @@ fn point_channel(ts: &TimeSeries, name: &str) -> Option<usize> {
 /// named `names` = [IJ, PX, C7, T8] (exactly, or as `Subject:Name`): `(R_lab_thorax, origin in
 /// m)` per frame, None where the frame has none. Errors when one of the four channels is not in
 /// `ts` (or is not 3-D).
-pub fn thorax_poses(ts: &TimeSeries, names: [&str; 4]) -> Result<Vec<Option<Pose>>, String> {
+pub fn thorax_poses(ts: &TimeSeries, names: [&str; 4]) -> Result<Vec<Option<Pose>>, IkError> {
     let mut cols: Vec<&[[f64; 3]]> = Vec::with_capacity(4);
     for n in names {
         let idx = point_channel(ts, n)
-            .ok_or_else(|| format!("thorax frame: no 3-D marker channel named {n:?} in stream {:?}", ts.name))?;
+            .ok_or_else(|| IkError::NoThoraxMarker { name: n.to_string(), stream: ts.name.clone() })?;
         match &ts.channels[idx].samples {
             Samples::Point(v) => cols.push(v),
-            Samples::Scalar(_) => return Err(format!("thorax frame: channel {n:?} is not 3-D")),
+            Samples::Scalar(_) => return Err(IkError::ThoraxNot3d(n.to_string())),
         }
     }
     let nan = [f64::NAN; 3];
@@ -155,7 +156,7 @@ pub fn thorax_poses(ts: &TimeSeries, names: [&str; 4]) -> Result<Vec<Option<Pose
 /// 3-D channels of other kinds (forces, moments: free vectors, not points) are dropped. What was
 /// done, and how many frames had no thorax frame, goes into `provenance` and `meta`
 /// (`thorax_frame.markers`, `thorax_frame.frames_without`). Errors as [`thorax_poses`].
-pub fn to_thorax_frame(ts: &TimeSeries, names: [&str; 4]) -> Result<TimeSeries, String> {
+pub fn to_thorax_frame(ts: &TimeSeries, names: [&str; 4]) -> Result<TimeSeries, IkError> {
     let poses = thorax_poses(ts, names)?;
     let without = poses.iter().filter(|p| p.is_none()).count();
     let mut out = TimeSeries::new(ts.name.clone(), ts.rate_hz, ts.start_s, ts.len);
@@ -346,7 +347,7 @@ mod tests {
     fn a_missing_landmark_channel_is_an_error() {
         let ts = series(&[(I3, [0.0; 3])], [0.0; 3]);
         let e = to_thorax_frame(&ts, ["IJ", "XP", "C7", "T8"]).unwrap_err();
-        assert!(e.contains("\"XP\""), "{e}");
+        assert!(e.to_string().contains("\"XP\""), "{e}");
         assert!(to_thorax_frame(&ts, ["IJ", "PX", "C7", "trigger"]).is_err());
     }
 }

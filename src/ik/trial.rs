@@ -9,7 +9,7 @@
 //!   1 iteration limit, 2 too few markers, 3 unobservable;
 //! * `residual.<marker>`: that marker's distance to its model position (m); NaN when missing.
 
-use super::{ChainStatus, IkSolver};
+use super::{ChainStatus, IkError, IkSolver};
 use crate::model::Model;
 use crate::series::{Channel, ChannelKind, Samples, TimeSeries};
 use serde_json::json;
@@ -57,7 +57,7 @@ pub fn solve_series(
     ts: &TimeSeries,
     map: &[Option<usize>],
     totals: &mut IkTotals,
-) -> Result<TimeSeries, String> {
+) -> Result<TimeSeries, IkError> {
     let model = solver.model();
     let nq = model.nq();
     let nm = model.markers().len();
@@ -81,7 +81,7 @@ pub fn solve_series(
                 _ => [f64::NAN; 3],
             };
         }
-        let s = solver.solve_frame(&targets).map_err(|e| format!("frame {i}: {e}"))?;
+        let s = solver.solve_frame(&targets).map_err(|source| IkError::Frame { frame: i, source })?;
         for (c, st) in solver.chain_status().enumerate() {
             status_out[c].push(st.code() as f64);
             if st.flagged() {

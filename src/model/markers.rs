@@ -114,12 +114,12 @@ pub fn parse_markers(bytes: &[u8], file: &str) -> Result<Vec<MarkerSpec>, ReadEr
 }
 
 /// Writes markers in the format [`parse_markers`] reads (values round-trip exactly).
-pub fn write_markers(markers: &[MarkerSpec]) -> Result<String, String> {
+pub fn write_markers(markers: &[MarkerSpec]) -> Result<String, toml::ser::Error> {
     let raw: Vec<RawMarker> = markers
         .iter()
         .map(|m| RawMarker { name: m.name.clone(), link: m.link.clone(), offset: m.offset, weight: m.weight })
         .collect();
-    let body = toml::to_string(&WriteFile { marker: raw.iter().collect() }).map_err(|e| e.to_string())?;
+    let body = toml::to_string(&WriteFile { marker: raw.iter().collect() })?;
     Ok(format!("# propel marker set: offset in m in the link frame; weight for inverse kinematics\n\n{body}"))
 }
 

@@ -407,34 +407,56 @@ pub const GRAVITY_Z_UP: [f64; 3] = [0.0, 0.0, -9.81];
 /// Gravity in propel's ISB frame (Y up), m/s².
 pub const GRAVITY_ISB: [f64; 3] = [0.0, -9.81, 0.0];
 
+/// A model that cannot be built as given, or a marker that cannot be attached to it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error("joint '{joint}': {problem}")]
+    Joint { joint: String, problem: String },
+    #[error("frame '{frame}': {problem}")]
+    Frame { frame: String, problem: String },
+    #[error("mass of the world-fixed links must be finite and >= 0")]
+    FixedMass,
+    /// `line`: of the marker file, when known.
+    #[error("{}marker '{marker}': {problem}", .line.map(|l| format!("line {l}: ")).unwrap_or_default())]
+    Marker { line: Option<usize>, marker: String, problem: String },
+}
+
+fn joint_err(j: &str, problem: impl Into<String>) -> ModelError {
+    ModelError::Joint { joint: j.to_string(), problem: problem.into() }
+}
+
+fn frame_err(f: &str, problem: impl Into<String>) -> ModelError {
+    ModelError::Frame { frame: f.to_string(), problem: problem.into() }
+}
+
 impl Model {
     /// Builds a model from its joints and frames. `fixed_mass` (kg) is the mass of the links
     /// welded to the world (reported by [`Model::total_mass_all_links`], no dynamics).
     /// Checks that parents exist and form a tree, axes are unit vectors (they are normalised
     /// here if not), names are unique and numbers finite. Gravity starts at
     /// [`GRAVITY_Z_UP`].
-    pub fn new(name: &str, mut joints: Vec<Joint>, frames: Vec<Frame>, fixed_mass: f64) -> Result<Model, String> {
+    pub fn new(name: &str, mut joints: Vec<Joint>, frames: Vec<Frame>, fixed_mass: f64) -> Result<Model, ModelError> {
         let n = joints.len();
         let mut joint_index = HashMap::new();
         for (i, j) in joints.iter_mut().enumerate() {
             if joint_index.insert(j.name.clone(), i).is_some() {
-                return Err(format!("joint '{}': duplicate joint name", j.name));
+                return Err(joint_err(&j.name, "duplicate joint name"));
             }
             if let Some(p) = j.parent
                 && p >= n
             {
-                return Err(format!("joint '{}': parent index {p} out of range (model has {n} joints)", j.name));
+                return Err(joint_err(&j.name, format!("parent index {p} out of range (model has {n} joints)")));
             }
             let norm = j.axis.norm();
             if !(norm.is_finite() && norm > 0.0) {
-                return Err(format!("joint '{}': axis must be a non-zero finite vector", j.name));
+                return Err(joint_err(&j.name, "axis must be a non-zero finite vector"));
             }
             j.axis /= norm;
             if !placement_finite(&j.placement) {
-                return Err(format!("joint '{}': placement must be finite", j.name));
+                return Err(joint_err(&j.name, "placement must be finite"));
             }
             if !inertia_finite(&j.inertia) || j.inertia.mass < 0.0 {
-                return Err(format!("joint '{}': body inertia must be finite with mass >= 0", j.name));
+                return Err(joint_err(&j.name, "body inertia must be finite with mass >= 0"));
             }
         }
         // topological order (Kahn-like: depth first from the roots), detects cycles
@@ -460,24 +482,24 @@ impl Model {
                 seen[i] = true;
             }
             let bad = (0..n).find(|&i| !seen[i]).map(|i| joints[i].name.clone()).unwrap_or_default();
-            return Err(format!("joint '{bad}': its parents form a cycle"));
+            return Err(joint_err(&bad, "its parents form a cycle"));
         }
         let mut frame_index = HashMap::new();
         for (k, f) in frames.iter().enumerate() {
             if frame_index.insert(f.name.clone(), k).is_some() {
-                return Err(format!("frame '{}': duplicate frame name", f.name));
+                return Err(frame_err(&f.name, "duplicate frame name"));
             }
             if let Some(p) = f.parent
                 && p >= n
             {
-                return Err(format!("frame '{}': parent joint index {p} out of range", f.name));
+                return Err(frame_err(&f.name, format!("parent joint index {p} out of range")));
             }
             if !placement_finite(&f.placement) {
-                return Err(format!("frame '{}': placement must be finite", f.name));
+                return Err(frame_err(&f.name, "placement must be finite"));
             }
         }
         if !(fixed_mass.is_finite() && fixed_mass >= 0.0) {
-            return Err("mass of the world-fixed links must be finite and >= 0".into());
+            return Err(ModelError::FixedMass);
         }
         let kin = joints
             .iter()
@@ -591,19 +613,19 @@ impl Model {
 
     /// Attaches markers: each is resolved against the link frames (its point is expressed in
     /// the frame's parent joint frame). Errors name the marker (and its line when known).
-    pub fn set_markers(&mut self, specs: &[markers::MarkerSpec]) -> Result<(), String> {
+    pub fn set_markers(&mut self, specs: &[markers::MarkerSpec]) -> Result<(), ModelError> {
         let mut out = Vec::with_capacity(specs.len());
         for s in specs {
-            let at = s.line.map(|l| format!("line {l}: ")).unwrap_or_default();
+            let bad = |problem: String| ModelError::Marker { line: s.line, marker: s.name.clone(), problem };
             let Some(frame) = self.frame_index(&s.link) else {
-                return Err(format!("{at}marker '{}': link '{}' is not in the model", s.name, s.link));
+                return Err(bad(format!("link '{}' is not in the model", s.link)));
             };
             if out.iter().any(|m: &Marker| m.name == s.name) {
-                return Err(format!("{at}marker '{}': duplicate name", s.name));
+                return Err(bad("duplicate name".into()));
             }
             let offset = Vector3::from(s.offset);
             if !(offset.iter().all(|v| v.is_finite()) && s.weight.is_finite() && s.weight >= 0.0) {
-                return Err(format!("{at}marker '{}': offset must be finite and weight finite >= 0", s.name));
+                return Err(bad("offset must be finite and weight finite >= 0".into()));
             }
             let f = &self.frames[frame];
             out.push(Marker {
@@ -722,11 +744,11 @@ mod tests {
         assert!(matches!(m.kin[0].kind, AxisKind::Aligned(2, s) if s == 1.0));
         assert!((m.total_mass() - 3.0).abs() < 1e-15 && (m.total_mass_all_links() - 23.0).abs() < 1e-15);
         let e = Model::new("m", vec![joint("a", Some(1)), joint("b", Some(0))], vec![], 0.0).unwrap_err();
-        assert!(e.contains("cycle"), "{e}");
+        assert!(e.to_string().contains("cycle"), "{e}");
         let e = Model::new("m", vec![joint("a", Some(7))], vec![], 0.0).unwrap_err();
-        assert!(e.contains("out of range"), "{e}");
+        assert!(e.to_string().contains("out of range"), "{e}");
         let mut j = joint("a", None);
         j.axis = Vector3::zeros();
-        assert!(Model::new("m", vec![j], vec![], 0.0).unwrap_err().contains("axis"));
+        assert!(Model::new("m", vec![j], vec![], 0.0).unwrap_err().to_string().contains("axis"));
     }
 }

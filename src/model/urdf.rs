@@ -109,7 +109,7 @@ pub fn load_file(path: &Path) -> Result<Model, UrdfError> {
         let sfile = side.display().to_string();
         let bytes = std::fs::read(&side).map_err(|e| UrdfError::Markers(ReadError::new(&sfile, "", e.to_string())))?;
         let specs = markers::parse_markers(&bytes, &sfile).map_err(UrdfError::Markers)?;
-        model.set_markers(&specs).map_err(|m| UrdfError::Markers(ReadError::new(&sfile, "", m)))?;
+        model.set_markers(&specs).map_err(|m| UrdfError::Markers(ReadError::new(&sfile, "", m.to_string())))?;
     }
     Ok(model)
 }
@@ -317,7 +317,7 @@ fn build(robot: &urdf_rs::Robot, file: &str) -> Result<Model, UrdfError> {
             Frame { name: l.name.clone(), parent: a.joint, placement: a.placement }
         })
         .collect();
-    Model::new(&robot.name, joints, frames, fixed_mass).map_err(|m| bad(file, "model".into(), &m))
+    Model::new(&robot.name, joints, frames, fixed_mass).map_err(|m| bad(file, "model".into(), &m.to_string()))
 }
 
 fn unsupported(file: &str, j: &urdf_rs::Joint, kind: &str) -> UrdfError {

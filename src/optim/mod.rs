@@ -1,7 +1,9 @@
-//! Search for controller parameters (issue 6, the paper's section III.C): the genes
-//! ([`genome`]), the objective ([`problem`]), a real-coded GA ([`ga`]) and CMA-ES with IPOP
-//! restarts ([`cmaes`]), driven one generation at a time by [`Search`] so a run records every
-//! generation, can be checkpointed after each and resumed to the identical result.
+//! Search for controller parameters (the paper's section III.C): the genes ([`genome`]), the
+//! objective ([`problem`]), a real-coded GA ([`ga`]) and CMA-ES with IPOP restarts ([`cmaes`]),
+//! driven one generation at a time by [`Search`] so a run records every generation, can be
+//! checkpointed after each and resumed to the identical result; one subject's set-up, search and
+//! replay ([`setup`]), the chair-setting sweep ([`tune`]) and the `[optimize]` section
+//! ([`config`]).
 //!
 //! Determinism: every random draw comes from [`generation_rng`] (ChaCha8, the run's seed, one
 //! stream per generation); candidates are generated serially and evaluated as a batch by the
@@ -14,20 +16,32 @@
 //! ([`problem::Evaluation::diverged`]).
 
 pub mod cmaes;
+pub mod config;
 pub mod ga;
 pub mod genome;
 pub mod problem;
+pub mod setup;
+pub mod tune;
+
+pub use config::{Init, OptimizeConfig};
+pub use tune::TuneConfig;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// Why a search cannot be set up.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum OptimError {
     /// A section of `[optimize]` does not validate.
     #[error(transparent)]
     Setting(#[from] crate::settings::SettingError),
+    /// The chair or the start posture of a set-up cannot be built.
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
+    /// Warm-start parameters with another gene count than `[optimize.genes]` gives now.
+    #[error("the optimize stage's best has {best} genes, [optimize.genes] now gives {genes}: rerun optimize")]
+    GeneCount { best: usize, genes: usize },
 }
 
 /// The generator of generation `stream` of a run seeded with `seed`.

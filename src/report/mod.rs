@@ -1,14 +1,46 @@
-//! Reports (issue 7): figure style and writers ([`plot`] lines, [`range`] categorical ranges),
-//! pages ([`page`]), playback files ([`playback`]) and OpenSim exports ([`export`]). The stages
-//! that use them: [`crate::stages::report`] (per subject) and [`crate::stages::group_report`].
+//! Reports: figure style and writers ([`plot`] lines, [`range`] categorical ranges), pages
+//! ([`page`]), playback files ([`playback`]), OpenSim exports ([`export`]) and the `[report]`
+//! options ([`config`]). The stages that use them: `stages::report` (per subject) and
+//! `stages::group_report`.
 
+pub mod config;
 pub mod export;
 pub mod page;
 pub mod playback;
 pub mod plot;
 pub mod range;
 
+pub use config::ReportConfig;
+
 use std::path::{Path, PathBuf};
+
+/// What can go wrong drawing a figure or writing a playback file.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("the shipped font assets/fonts/DejaVuSans.ttf could not be loaded")]
+    Font,
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// A drawing backend's error on the figure file `path`.
+    #[error("{}: {message}", path.display())]
+    Draw { path: PathBuf, message: String },
+    #[error("{0}: no finite data to plot")]
+    NoData(String),
+    #[error("{0}: no categories to plot")]
+    NoCategories(String),
+    #[error("{title}: a {w} × {h} px figure at {scale}× exceeds {max} px (too many categories?)")]
+    TooLarge { title: String, w: u32, h: u32, scale: u32, max: u32 },
+    #[error("playback rate must be > 0 Hz, got {0}")]
+    PlaybackRate(f64),
+    #[error("playback.mcap: {what}: {source}")]
+    Mcap { what: String, source: mcap::McapError },
+}
+
+impl ReportError {
+    fn draw(path: &Path, e: impl std::fmt::Display) -> ReportError {
+        ReportError::Draw { path: path.to_path_buf(), message: e.to_string() }
+    }
+}
 
 /// Draws a figure through `draw` (which writes `<stem>.svg` / `.png` for the stem it is given)
 /// into a scratch folder whose name carries the temporary tag (a killed run's leftovers are swept,
@@ -16,8 +48,8 @@ use std::path::{Path, PathBuf};
 /// bytes, for the caller to commit atomically. The scratch folder is removed.
 pub fn draft_figure(
     stem: &Path,
-    draw: impl FnOnce(&Path) -> Result<Vec<PathBuf>, String>,
-) -> Result<Vec<(PathBuf, Vec<u8>)>, String> {
+    draw: impl FnOnce(&Path) -> Result<Vec<PathBuf>, ReportError>,
+) -> Result<Vec<(PathBuf, Vec<u8>)>, ReportError> {
     let tmp_dir = crate::atomic::temp_path(&stem.with_extension("figdraft"));
     let name = stem.file_name().map(|n| n.to_os_string()).unwrap_or_default();
     let result = draw(&tmp_dir.join(&name)).and_then(|written| {
@@ -25,7 +57,9 @@ pub fn draft_figure(
             .iter()
             .map(|w| {
                 let ext = w.extension().map(|e| e.to_os_string()).unwrap_or_default();
-                std::fs::read(w).map(|b| (stem.with_extension(ext), b)).map_err(|e| format!("{}: {e}", w.display()))
+                std::fs::read(w)
+                    .map(|b| (stem.with_extension(ext), b))
+                    .map_err(|source| ReportError::Io { path: w.clone(), source })
             })
             .collect()
     });

@@ -21,6 +21,7 @@
 //! markers' own noise is larger). The SceneUpdate and FrameTransform schemas are embedded as
 //! shipped in assets/foxglove (MIT, from `@foxglove/schemas`).
 
+use super::ReportError;
 use crate::dynamics::{Data, forward_kinematics};
 use crate::model::Model;
 use crate::series::{ChannelKind, Samples, TimeSeries};
@@ -201,11 +202,11 @@ pub fn playback_mcap(
     sources: &[Source],
     rate_hz: f64,
     metadata: &BTreeMap<String, String>,
-) -> Result<(Vec<u8>, Counts), String> {
+) -> Result<(Vec<u8>, Counts), ReportError> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(format!("playback rate must be > 0 Hz, got {rate_hz}"));
+        return Err(ReportError::PlaybackRate(rate_hz));
     }
-    let e = |what: &str, err: mcap::McapError| format!("playback.mcap: {what}: {err}");
+    let e = |what: &str, source: mcap::McapError| ReportError::Mcap { what: what.to_string(), source };
     let mut w = mcap::WriteOptions::new().profile("").create(Cursor::new(Vec::new())).map_err(|x| e("create", x))?;
     let scene_schema = w
         .add_schema("foxglove.SceneUpdate", "jsonschema", SCENE_UPDATE_SCHEMA.as_bytes())

@@ -5,6 +5,7 @@
 //! Sizes: one journal column is 89 mm, two columns 183 mm. The SVG is 1 px = 0.25 mm (356 × 267 px
 //! or 732 × 366 px); the PNG is drawn at 3× that (≈ 300 dpi at print size).
 
+use super::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -23,16 +24,12 @@ pub const PALETTE: [RGBColor; 8] = [
 ];
 
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
+static REGISTERED: OnceLock<bool> = OnceLock::new();
 
 /// Registers the shipped font as plotters' `sans-serif` (once per process).
-pub(crate) fn register_font() -> Result<(), String> {
-    REGISTERED
-        .get_or_init(|| {
-            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-                .map_err(|_| "the shipped font assets/fonts/DejaVuSans.ttf could not be loaded".to_string())
-        })
-        .clone()
+pub(crate) fn register_font() -> Result<(), ReportError> {
+    let ok = REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    if *ok { Ok(()) } else { Err(ReportError::Font) }
 }
 
 /// Figure width.
@@ -111,36 +108,36 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
 impl LineFigure {
     /// Writes `<stem>.svg` and `<stem>.png` (PNG at 3× the SVG size); returns both paths. Errors
     /// when no series has a finite point (an empty figure is not written) or on I/O.
-    pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, String> {
+    pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
         self.write_scaled(stem, 3)
     }
 
     /// [`LineFigure::write`] with the PNG at `png_scale` (≥ 1) times the SVG size.
-    pub fn write_scaled(&self, stem: &Path, png_scale: u32) -> Result<Vec<PathBuf>, String> {
+    pub fn write_scaled(&self, stem: &Path, png_scale: u32) -> Result<Vec<PathBuf>, ReportError> {
         let k = png_scale.max(1);
         register_font()?;
         let all_x = self.series.iter().flat_map(|s| s.x.iter().copied());
-        let xr = range(all_x, false).ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
+        let xr = range(all_x, false).ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         let all_y = self.series.iter().flat_map(|s| {
             let b = s.band.iter().flat_map(|(lo, hi)| lo.iter().chain(hi.iter()).copied());
             s.y.iter().copied().chain(b).collect::<Vec<_>>()
         });
-        let yr = range(all_y, self.log_y).ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
+        let yr = range(all_y, self.log_y).ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         if let Some(d) = stem.parent() {
-            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+            std::fs::create_dir_all(d).map_err(|source| ReportError::Io { path: d.to_path_buf(), source })?;
         }
         let svg = stem.with_extension("svg");
         let png = stem.with_extension("png");
         let (w, h) = self.width.svg_px();
         {
             let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
-            self.draw(&root, xr, yr, 1.0).map_err(|e| format!("{}: {e}", svg.display()))?;
-            root.present().map_err(|e| format!("{}: {e}", svg.display()))?;
+            self.draw(&root, xr, yr, 1.0).map_err(|e| ReportError::draw(&svg, e))?;
+            root.present().map_err(|e| ReportError::draw(&svg, e))?;
         }
         {
             let root = BitMapBackend::new(&png, (k * w, k * h)).into_drawing_area();
-            self.draw(&root, xr, yr, f64::from(k)).map_err(|e| format!("{}: {e}", png.display()))?;
-            root.present().map_err(|e| format!("{}: {e}", png.display()))?;
+            self.draw(&root, xr, yr, f64::from(k)).map_err(|e| ReportError::draw(&png, e))?;
+            root.present().map_err(|e| ReportError::draw(&png, e))?;
         }
         Ok(vec![svg, png])
     }
@@ -290,7 +287,7 @@ mod tests {
         };
         assert!(g.write(&dir.join("conv")).is_ok());
         let empty = LineFigure { series: vec![Series::line("none", vec![f64::NAN], vec![1.0], 0)], ..g };
-        assert!(empty.write(&dir.join("empty")).unwrap_err().contains("no finite data"));
+        assert!(empty.write(&dir.join("empty")).unwrap_err().to_string().contains("no finite data"));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -12,6 +12,7 @@
 //! the legend never covers a bar. Category names longer than 45 % of the width are shortened
 //! with "…".
 
+use super::ReportError;
 use super::plot::{PALETTE, Width};
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
@@ -215,39 +216,36 @@ impl RangeFigure {
         (a.is_finite() && b.is_finite()).then_some((a, b))
     }
 
-    /// Writes `<stem>.svg` and `<stem>.png`, returns both paths; Err(String) when no interval has a
+    /// Writes `<stem>.svg` and `<stem>.png`, returns both paths; an error when no interval has a
     /// finite value, when categories is empty, or on I/O errors (message names the file).
-    pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, String> {
+    pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
         super::plot::register_font()?;
         if self.categories.is_empty() {
-            return Err(format!("{}: no categories to plot", self.title));
+            return Err(ReportError::NoCategories(self.title.clone()));
         }
-        let xr = self.x_range().ok_or_else(|| format!("{}: no finite data to plot", self.title))?;
+        let xr = self.x_range().ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         let scale = self.png_scale.max(1);
         let (w, h) = self.svg_size();
         let (pw, ph) = match (w.checked_mul(scale), h.checked_mul(scale)) {
             (Some(a), Some(b)) if a <= MAX_PNG_PX && b <= MAX_PNG_PX => (a, b),
             _ => {
-                return Err(format!(
-                    "{}: a {w} × {h} px figure at {scale}× exceeds {MAX_PNG_PX} px (too many categories?)",
-                    self.title
-                ));
+                return Err(ReportError::TooLarge { title: self.title.clone(), w, h, scale, max: MAX_PNG_PX });
             }
         };
         if let Some(d) = stem.parent() {
-            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+            std::fs::create_dir_all(d).map_err(|source| ReportError::Io { path: d.to_path_buf(), source })?;
         }
         let svg = stem.with_extension("svg");
         let png = stem.with_extension("png");
         {
             let root = SVGBackend::new(&svg, (w, h)).into_drawing_area();
-            self.draw(&root, xr, 1.0).map_err(|e| format!("{}: {e}", svg.display()))?;
-            root.present().map_err(|e| format!("{}: {e}", svg.display()))?;
+            self.draw(&root, xr, 1.0).map_err(|e| ReportError::draw(&svg, e))?;
+            root.present().map_err(|e| ReportError::draw(&svg, e))?;
         }
         {
             let root = BitMapBackend::new(&png, (pw, ph)).into_drawing_area();
-            self.draw(&root, xr, f64::from(scale)).map_err(|e| format!("{}: {e}", png.display()))?;
-            root.present().map_err(|e| format!("{}: {e}", png.display()))?;
+            self.draw(&root, xr, f64::from(scale)).map_err(|e| ReportError::draw(&png, e))?;
+            root.present().map_err(|e| ReportError::draw(&png, e))?;
         }
         Ok(vec![svg, png])
     }
@@ -412,6 +410,26 @@ impl RangeFigure {
     }
 }
 
+/// The paper's Table 1 rows `paper` as a range series in black, category i = `paper[i]`: mean
+/// minimum to mean maximum torque with the SDs as whiskers (N·m).
+pub fn paper_table1_series(paper: &[crate::paper::Table1Row], label: &str) -> RangeSeries {
+    RangeSeries {
+        label: label.into(),
+        colour: 0,
+        intervals: paper
+            .iter()
+            .enumerate()
+            .map(|(c, pr)| Interval {
+                category: c,
+                lo: pr.min_mean_nm,
+                hi: pr.max_mean_nm,
+                lo_err: pr.min_sd_nm,
+                hi_err: pr.max_sd_nm,
+            })
+            .collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -525,13 +543,13 @@ mod tests {
             }],
             ..sample()
         };
-        assert!(nan.write(&dir.join("nan")).unwrap_err().contains("no finite data"));
+        assert!(nan.write(&dir.join("nan")).unwrap_err().to_string().contains("no finite data"));
         // An interval on a category that does not exist is not data either.
         let off = RangeFigure {
             series: vec![RangeSeries { label: "off".into(), colour: 1, intervals: vec![iv(7, 1.0, 2.0, 0.0, 0.0)] }],
             ..sample()
         };
-        assert!(off.write(&dir.join("off")).unwrap_err().contains("no finite data"));
+        assert!(off.write(&dir.join("off")).unwrap_err().to_string().contains("no finite data"));
         let none = RangeFigure { categories: vec![], ..sample() };
         assert!(none.write(&dir.join("none")).is_err());
         assert!(!dir.join("nan.svg").exists());

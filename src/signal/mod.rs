@@ -14,12 +14,14 @@
 //! - [`resample`]: resampling a uniformly sampled series onto another uniform time grid
 //!   (linear or cubic spline), NaN-propagating.
 //! - [`residual`]: Winter's residual analysis for choosing a low-pass cutoff.
+//! - [`window`]: min and max of a signal over a time window (a cycle).
 
 pub mod butterworth;
 pub mod gapfill;
 pub mod resample;
 pub mod residual;
 pub mod spline;
+pub mod window;
 
 pub use butterworth::{
     Biquad, FilterError, butter_lowpass, butter_lowpass_dual_pass, filtfilt, filtfilt_lowpass, filtfilt_nan_segments,

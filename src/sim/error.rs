@@ -7,7 +7,6 @@ use crate::anthro::AnthroError;
 use crate::dynamics::DynamicsError;
 use crate::model::urdf::UrdfError;
 use crate::settings::SettingError;
-use std::path::PathBuf;
 
 /// An error of the simulator ([`super::plant`], [`super::controller`], [`super::matsuoka`],
 /// [`super::run`], [`super::chair`], [`super::job`]).
@@ -104,29 +103,8 @@ pub enum SimError {
     #[error("simulation diverged at t = {t_s:.3} s")]
     Diverged { t_s: f64 },
 
-    // --- the `pipeline simulate` job ---
-    /// No subject of that id in the configuration.
-    #[error("no subject {subject:?} in {}", .config.display())]
-    NoSubject { subject: String, config: PathBuf },
-    /// The subject's model stage output is missing.
-    #[error("{} does not exist: run `pipeline run --subject {subject} --stage model` first", .urdf.display())]
-    NoModel { urdf: PathBuf, subject: String },
-    /// A file cannot be read or written.
-    #[error("{}: {source}", .path.display())]
-    Io { path: PathBuf, source: std::io::Error },
-    /// A params file that does not parse.
-    #[error("{}: {source}", .path.display())]
-    ParamsFile { path: PathBuf, source: toml::de::Error },
+    // --- presets ---
     /// A controller preset name that does not exist.
     #[error("unknown controller preset {preset:?} (hand_tuned)")]
     UnknownPreset { preset: String },
-    /// A simulated duration out of range, s.
-    #[error("seconds = {seconds} must be within 0..3600")]
-    Seconds { seconds: f64 },
-    /// The trajectory cannot be written.
-    #[error(transparent)]
-    Parquet(#[from] crate::parquet_io::ParquetIoError),
-    /// The summary cannot be serialised.
-    #[error("summary: {0}")]
-    Json(#[from] serde_json::Error),
 }

@@ -7,7 +7,6 @@ pub mod chair;
 pub mod clutch;
 pub mod controller;
 mod error;
-pub mod job;
 pub mod matsuoka;
 pub mod metrics;
 pub mod plant;

@@ -1,4 +1,5 @@
-//! The group report, reports/group/, built after the group tables ([`super::group`]):
+//! `group_report`: the group report, reports/group/, built after the group tables (a
+//! [`GroupStage`] after [`super::group`]):
 //!
 //! * `figures/table1_shoulder`, `figures/table1_distal`: Table 1 reproduced, per joint and arm
 //!   the mean ± SD over subjects of each subject's mean cycle minimum and maximum torque (bars with
@@ -9,114 +10,113 @@
 //! * `report.md` and a self-contained `index.html`: the tables beside the paper's values, the
 //!   figures, links to each subject's report that exists.
 //!
-//! Cached as record `group_report` in derived/group/manifest.json: inputs are the group tables
-//! and the subjects' cycle statistics, config the `[report]` section, so a change of a report
+//! Inputs are the group tables (and their CSVs, copied) and the subjects' cycle statistics; the
+//! config is the `[report]` section and which subject reports exist, so a change of a report
 //! option redraws it and nothing else.
 
-use super::StageError;
-use super::group::{PAPER_CYCLE, PAPER_TABLE1, PaperRow, cached_step, cell, group_dir, pm};
-use crate::config::Config;
+use super::outputs::{cycles, group, group_report::*, report};
+use super::{GroupCtx, GroupStage, Inputs, Outputs, Plan, Readiness, StageError};
+use crate::paper;
 use crate::report::page::{Figure, Page, TextTable};
 use crate::report::plot::Width;
-use crate::report::range::{Interval, RangeFigure, RangeSeries, Reference};
-use crate::tables::Table;
+use crate::report::range::{Interval, RangeFigure, RangeSeries, Reference, paper_table1_series};
+use crate::tables::{Table, fmt_pm as pm};
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+pub struct GroupReport;
 
 /// Bump when the group report changes.
-pub const GROUP_REPORT_VERSION: u32 = 2;
-/// Record name in derived/group/manifest.json.
-pub const GROUP_REPORT_RECORD: &str = "group_report";
+const VERSION: u32 = 2;
 
-/// reports/group.
-pub fn group_report_dir(cfg: &Config) -> PathBuf {
-    cfg.reports_dir().join("group")
-}
-
-fn err(e: impl std::fmt::Display) -> StageError {
-    StageError::new(e.to_string())
-}
-
-fn read(p: &Path) -> Result<Table, StageError> {
-    Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
-}
-
-/// Writes a range figure atomically beside `stem`; returns the SVG path and every file.
-fn write_figure(fig: &RangeFigure, stem: &Path, written: &mut Vec<PathBuf>) -> Result<PathBuf, StageError> {
-    for (target, bytes) in crate::report::draft_figure(stem, |s| fig.write(s)).map_err(err)? {
-        crate::atomic::write_bytes(&target, &bytes).map_err(|e| err(format!("{}: {e}", target.display())))?;
-        written.push(target);
+/// Writes a range figure beside `stem` through the outputs; returns the SVG path.
+fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<PathBuf, StageError> {
+    for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write(s))? {
+        out.write_bytes(target, &bytes)?;
     }
     Ok(stem.with_extension("svg"))
 }
 
-/// The paper's Table 1 rows `paper` as a range series in black, category i = `paper[i]`: mean
-/// minimum to mean maximum torque with the SDs as whiskers (N·m).
-pub(crate) fn paper_table1_series(paper: &[PaperRow], label: &str) -> RangeSeries {
-    RangeSeries {
-        label: label.into(),
-        colour: 0,
-        intervals: paper
-            .iter()
-            .enumerate()
-            .map(|(c, pr)| Interval { category: c, lo: pr.2, hi: pr.4, lo_err: pr.3, hi_err: pr.5 })
-            .collect(),
-    }
+/// The files the report reads: the group tables with their CSVs (those that exist; cycle
+/// statistics always) and every subject's cycle statistics that exist.
+struct Sources {
+    tables: Vec<(PathBuf, PathBuf)>,
+    stats: Vec<(String, PathBuf)>,
 }
 
-/// Builds reports/group/ when derived/group/cycle_stats.parquet exists (None otherwise); returns
-/// a one-line summary ("group_report: fresh" when nothing changed and `force` is false).
-pub fn run_group_report(cfg: &Config, force: bool) -> Result<Option<String>, StageError> {
-    let gdir = group_dir(cfg);
-    let cs_p = gdir.join("cycle_stats.parquet");
-    if cfg.subjects.is_empty() || !cs_p.exists() {
-        return Ok(None);
+fn sources(ctx: &GroupCtx) -> Sources {
+    let tables = [
+        (group::cycle_stats(ctx), group::cycle_stats_csv(ctx)),
+        (group::table1(ctx), group::table1_csv(ctx)),
+        (group::validation(ctx), group::validation_csv(ctx)),
+    ]
+    .into_iter()
+    .filter(|(p, _)| p.exists())
+    .collect();
+    let stats = ctx
+        .cfg
+        .subjects
+        .iter()
+        .map(|s| (s.id.clone(), cycles::stats(&ctx.subject(s))))
+        .filter(|(_, p)| p.exists())
+        .collect();
+    Sources { tables, stats }
+}
+
+/// The subjects whose report page exists (linked from the group page).
+fn linked(ctx: &GroupCtx) -> Vec<String> {
+    ctx.cfg.subjects.iter().filter(|s| report::index(&ctx.subject(s)).exists()).map(|s| s.id.clone()).collect()
+}
+
+impl GroupStage for GroupReport {
+    fn name(&self) -> &'static str {
+        STAGE
     }
-    let t1_p = gdir.join("table1.parquet");
-    let val_p = gdir.join("validation.parquet");
-    let stats: Vec<(String, PathBuf)> = cfg
-        .subjects
-        .iter()
-        .map(|s| (s.id.clone(), cfg.derived_dir().join(&s.id).join("cycles").join("stats.parquet")))
-        .collect();
-    let mut sources: Vec<PathBuf> = vec![cs_p.clone()];
-    sources.extend([&t1_p, &val_p].into_iter().filter(|p| p.exists()).cloned());
-    sources.extend(stats.iter().map(|s| s.1.clone()).filter(|p| p.exists()));
-    let dir = group_report_dir(cfg);
-    let linked: Vec<String> = cfg
-        .subjects
-        .iter()
-        .filter(|s| cfg.reports_dir().join(&s.id).join("index.html").exists())
-        .map(|s| s.id.clone())
-        .collect();
-    let config = json!({"report": cfg.report, "linked_subjects": linked, "tables": sources.len()});
-    let run = || build(cfg, &dir, &cs_p, &t1_p, &val_p, &stats, &linked);
-    cached_step(cfg, GROUP_REPORT_RECORD, GROUP_REPORT_VERSION, config, &sources, force, run).map(Some)
+    fn version(&self) -> u32 {
+        VERSION
+    }
+    fn upstream(&self) -> &'static [&'static str] {
+        &[group::STAGE, report::STAGE]
+    }
+    fn plan(&self, ctx: &GroupCtx) -> Result<Readiness, StageError> {
+        if !group::cycle_stats(ctx).exists() {
+            return Ok(Readiness::Waiting("no group cycle statistics yet".into()));
+        }
+        let src = sources(ctx);
+        let mut inputs: Vec<PathBuf> = src.tables.iter().map(|(p, _)| p.clone()).collect();
+        inputs.extend(src.stats.iter().map(|(_, p)| p.clone()));
+        let n_sources = inputs.len();
+        inputs.extend(src.tables.iter().map(|(_, c)| c.clone()).filter(|c| c.exists()));
+        let config = json!({"report": ctx.cfg.report, "linked_subjects": linked(ctx), "tables": n_sources});
+        Ok(Readiness::Ready(Plan { inputs, config }))
+    }
+    fn run(&self, ctx: &GroupCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
+        let src = sources(ctx);
+        build(ctx, inputs, &src, &linked(ctx), out)
+    }
 }
 
 fn build(
-    cfg: &Config,
-    dir: &Path,
-    cs_p: &Path,
-    t1_p: &Path,
-    val_p: &Path,
-    stats: &[(String, PathBuf)],
+    ctx: &GroupCtx,
+    inputs: &Inputs,
+    src: &Sources,
     linked: &[String],
-) -> Result<(Vec<PathBuf>, String), StageError> {
-    crate::atomic::sweep_temporaries(dir);
-    crate::atomic::sweep_temporaries(&dir.join("figures"));
+    out: &mut Outputs,
+) -> Result<String, StageError> {
+    let cfg = ctx.cfg;
+    let dir = dir(cfg);
+    let read = |p: PathBuf| -> Result<Table, StageError> { Ok(Table::read_parquet(&inputs.path(p)?)?) };
     let rc = &cfg.report;
-    let mut written = Vec::new();
     let mut figures = Vec::new();
     let mut tables = Vec::new();
     let n_sub = cfg.subjects.len();
 
     // Table 1.
-    if t1_p.exists() {
-        let t = read(t1_p)?;
+    if let Some(t1) = inputs.optional(group::table1(ctx)) {
+        let t = read(t1)?;
         let mut rows = Vec::new();
-        for pr in PAPER_TABLE1.iter() {
-            let side = |sfx: &str, c: &str| cell(&t, "joint", &format!("{}{sfx}", pr.1), c);
+        for pr in paper::TABLE1.iter() {
+            let side = |sfx: &str, c: &str| t.cell("joint", &format!("{}{sfx}", pr.joint), c);
             let range = |sfx: &str| {
                 format!(
                     "{} ~ {}",
@@ -125,8 +125,8 @@ fn build(
                 )
             };
             rows.push(vec![
-                format!("{} ({})", pr.0, pr.1),
-                format!("{} ~ {}", pm(pr.2, pr.3, 1), pm(pr.4, pr.5, 1)),
+                format!("{} ({})", pr.paper_joint, pr.joint),
+                format!("{} ~ {}", pm(pr.min_mean_nm, pr.min_sd_nm, 1), pm(pr.max_mean_nm, pr.max_sd_nm, 1)),
                 range("_r"),
                 range("_l"),
             ]);
@@ -149,14 +149,14 @@ fn build(
         for (stem, part, rows) in
             [("table1_shoulder", "shoulder", 0..3), ("table1_distal", "elbow, forearm, wrist", 3..7)]
         {
-            let paper = &PAPER_TABLE1[rows];
+            let paper = &paper::TABLE1[rows];
             let mut series = Vec::new();
             for (k, (sfx, label)) in [("_r", "propel right arm"), ("_l", "propel left arm")].iter().enumerate() {
                 let intervals: Vec<Interval> = paper
                     .iter()
                     .enumerate()
                     .map(|(c, pr)| {
-                        let v = |col: &str| cell(&t, "joint", &format!("{}{sfx}", pr.1), col);
+                        let v = |col: &str| t.cell("joint", &format!("{}{sfx}", pr.joint), col);
                         Interval {
                             category: c,
                             lo: v("mean_tau_min_nm"),
@@ -172,14 +172,14 @@ fn build(
             let fig = RangeFigure {
                 title: format!("Joint torque range, {part}: propel vs the paper"),
                 x_label: "joint torque (N·m)".into(),
-                categories: paper.iter().map(|pr| pr.0.to_string()).collect(),
+                categories: paper.iter().map(|pr| pr.paper_joint.to_string()).collect(),
                 series,
                 references: Vec::new(),
                 width: Width::Double,
                 png_scale: rc.png_scale,
             };
             figures.push(Figure {
-                svg: write_figure(&fig, &dir.join(format!("figures/{stem}")), &mut written)?,
+                svg: write_figure(&fig, figure(ctx, stem), out)?,
                 caption: format!(
                     "Table 1 reproduced, {part}: mean over subjects of each subject's mean cycle minimum and maximum \
                      torque (bars), whiskers ±{} SD over subjects, beside the paper's mean ± SD.",
@@ -190,15 +190,15 @@ fn build(
     }
 
     // Cycle statistics.
-    let cs = read(cs_p)?;
+    let cs = read(group::cycle_stats(ctx))?;
     let mut rows = Vec::new();
     let metrics = cs.texts("metric").unwrap_or(&[]).to_vec();
     for m in &metrics {
-        let paper = PAPER_CYCLE.iter().find(|p| p.0 == m).map_or("–".to_string(), |p| format!("{}", p.1));
-        let n = cs.column("n_subjects").map(|_| cell(&cs, "metric", m, "n_subjects")).unwrap_or(f64::NAN);
+        let paper = paper::cycle_value(m).map_or("–".to_string(), |v| format!("{v}"));
+        let n = cs.column("n_subjects").map(|_| cs.cell("metric", m, "n_subjects")).unwrap_or(f64::NAN);
         rows.push(vec![
             m.clone(),
-            pm(cell(&cs, "metric", m, "mean"), cell(&cs, "metric", m, "sd"), 3),
+            pm(cs.cell("metric", m, "mean"), cs.cell("metric", m, "sd"), 3),
             if n.is_finite() { format!("{n:.0}") } else { "–".into() },
             paper,
         ]);
@@ -210,7 +210,7 @@ fn build(
         note: "The paper: mean driving cycle 0.9 s, push 47.4 %, recovery 52.5 % of the cycle.".into(),
     });
     let subject_stats: Vec<(String, Option<Table>)> =
-        stats.iter().map(|(s, p)| (s.clone(), Table::read_parquet(p).ok())).collect();
+        src.stats.iter().map(|(s, p)| (s.clone(), read(p.clone()).ok())).collect();
     for (stem, metric, label, unit) in [
         ("cycle_time", "cycle_time_s", "cycle time (s)", "s"),
         ("push_share", "push_percent", "push phase (% of cycle)", "%"),
@@ -222,14 +222,14 @@ fn build(
             .filter_map(|(c, (_, t))| {
                 let t = t.as_ref()?;
                 let (m, s) = (
-                    cell(t, "trial", "all", &format!("mean_{metric}")),
-                    cell(t, "trial", "all", &format!("sd_{metric}")),
+                    t.cell("trial", "all", &format!("mean_{metric}")),
+                    t.cell("trial", "all", &format!("sd_{metric}")),
                 );
                 Some(Interval { category: c, lo: m, hi: m, lo_err: rc.band_sd * s, hi_err: rc.band_sd * s })
             })
             .collect();
         cats.push("group".into());
-        let (gm, gs) = (cell(&cs, "metric", metric, "mean"), cell(&cs, "metric", metric, "sd"));
+        let (gm, gs) = (cs.cell("metric", metric, "mean"), cs.cell("metric", metric, "sd"));
         let group = RangeSeries {
             label: format!("group (mean ± {} SD over subjects)", rc.band_sd),
             colour: 2,
@@ -242,7 +242,7 @@ fn build(
             }],
         };
         intervals.retain(|i| i.lo.is_finite());
-        let paper = PAPER_CYCLE.iter().find(|p| p.0 == metric).map(|p| p.1);
+        let paper = paper::cycle_value(metric);
         let fig = RangeFigure {
             title: format!("Group: {}", label.split(" (").next().unwrap_or(label)),
             x_label: label.into(),
@@ -258,7 +258,7 @@ fn build(
             png_scale: rc.png_scale,
         };
         figures.push(Figure {
-            svg: write_figure(&fig, &dir.join(format!("figures/{stem}")), &mut written)?,
+            svg: write_figure(&fig, figure(ctx, stem), out)?,
             caption: format!(
                 "{} per subject (mean ± {} SD over its cycles) and over the group (mean ± {} SD over subjects), \
                  against the paper's mean (dashed).",
@@ -275,8 +275,8 @@ fn build(
     }
 
     // Validation.
-    if val_p.exists() {
-        let v = read(val_p)?;
+    if let Some(vp) = inputs.optional(group::validation(ctx)) {
+        let v = read(vp)?;
         let mut rows = Vec::new();
         for (label, key, scale, unit) in [
             ("cycle time", "cycle_time_s", 1.0, "s"),
@@ -284,7 +284,7 @@ fn build(
             ("lever angle range", "lever_angle_range", 180.0 / std::f64::consts::PI, "°"),
             ("lever shape correlation", "lever_shape_correlation", 1.0, "1"),
         ] {
-            let g = |c: &str| cell(&v, "metric", key, c) * scale;
+            let g = |c: &str| v.cell("metric", key, c) * scale;
             rows.push(vec![
                 format!("{label} ({unit})"),
                 pm(g("mean_measured"), g("sd_measured"), 2),
@@ -301,36 +301,32 @@ fn build(
     }
 
     let mut files = Vec::new();
-    for src in [cs_p, t1_p, val_p] {
-        let csv = src.with_extension("csv");
-        if src.exists() && csv.exists() {
-            let name = csv.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-            let target = dir.join("tables").join(name);
-            let b = std::fs::read(&csv).map_err(|e| err(format!("{}: {e}", csv.display())))?;
-            crate::atomic::write_bytes(&target, &b).map_err(|e| err(format!("{}: {e}", target.display())))?;
-            written.push(target.clone());
+    for (_, csv) in &src.tables {
+        if let Some(csv) = inputs.optional(csv.clone()) {
+            let name = csv.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            let target = table(ctx, &name);
+            let b = std::fs::read(&csv).map_err(|e| StageError::io(&csv, e))?;
+            out.write_bytes(target.clone(), &b)?;
             files.push(target);
         }
     }
-    files.extend(linked.iter().map(|s| cfg.reports_dir().join(s).join("index.html")));
-    let ct = (cell(&cs, "metric", "cycle_time_s", "mean"), cell(&cs, "metric", "cycle_time_s", "sd"));
-    let pp = (cell(&cs, "metric", "push_percent", "mean"), cell(&cs, "metric", "push_percent", "sd"));
+    files.extend(cfg.subjects.iter().filter(|s| linked.contains(&s.id)).map(|s| report::index(&ctx.subject(s))));
+    let ct = (cs.cell("metric", "cycle_time_s", "mean"), cs.cell("metric", "cycle_time_s", "sd"));
+    let pp = (cs.cell("metric", "push_percent", "mean"), cs.cell("metric", "push_percent", "sd"));
     let page = Page {
         title: format!("Group report: {n_sub} subjects, lever propulsion"),
         facts: vec![
             format!("Subjects: {}", cfg.subjects.iter().map(|s| s.id.as_str()).collect::<Vec<_>>().join(", ")),
-            format!("Cycle time {} s (paper 0.9 s)", pm(ct.0, ct.1, 3)),
-            format!("Push phase {} % of the cycle (paper 47.4 %)", pm(pp.0, pp.1, 1)),
+            format!("Cycle time {} s (paper {} s)", pm(ct.0, ct.1, 3), paper::CYCLE[0].1),
+            format!("Push phase {} % of the cycle (paper {} %)", pm(pp.0, pp.1, 1), paper::CYCLE[1].1),
         ],
         tables,
         figures,
         files,
     };
     let n_figs = page.figures.len();
-    for (name, text) in [("report.md", page.markdown(dir)), ("index.html", page.html(dir))] {
-        let p = dir.join(name);
-        crate::atomic::write_bytes(&p, text.as_bytes()).map_err(|e| err(format!("{}: {e}", p.display())))?;
-        written.push(p);
+    for (name, text) in [("report.md", page.markdown(&dir)), ("index.html", page.html(&dir))] {
+        out.write_bytes(self::page(ctx, name), text.as_bytes())?;
     }
-    Ok((written, format!("group report: {n_figs} figures -> {}", dir.display())))
+    Ok(format!("group report: {n_figs} figures -> {}", dir.display()))
 }

@@ -6,34 +6,18 @@
 //! channels, when present), `<trial>.forces.parquet` (lever sensor or SmartWheel
 //! stream), and `<trial>.facts.json` (what the readers saw, for reports).
 
-use super::{Outputs, Plan, Stage, StageCtx, StageError};
-use crate::config::{Axes, Config, Trial};
+use super::outputs::ingest::{STAGE, analog, facts, forces, markers};
+use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
+use crate::config::{Config, Trial};
 use crate::readers::{self, ReadOptions};
 use crate::series::{AxisMap, Recording};
 use serde_json::json;
-use std::path::PathBuf;
 
 pub struct Ingest;
 
-pub const NAME: &str = "ingest";
-
 /// Source-axis override from the config (None = what the file says).
 pub fn axis_map(cfg: &Config, trial: &Trial) -> Option<AxisMap> {
-    match trial.axes.unwrap_or(cfg.ingest.axes) {
-        Axes::Auto => None,
-        Axes::Isb => Some(AxisMap::IDENTITY),
-        Axes::ZUp => AxisMap::from_forward_up((0, 1.0), (2, 1.0)),
-    }
-}
-
-pub fn markers_path(ctx: &StageCtx, trial: &str) -> PathBuf {
-    ctx.out_path(NAME, &format!("{trial}.markers.parquet"))
-}
-pub fn analog_path(ctx: &StageCtx, trial: &str) -> PathBuf {
-    ctx.out_path(NAME, &format!("{trial}.analog.parquet"))
-}
-pub fn forces_path(ctx: &StageCtx, trial: &str) -> PathBuf {
-    ctx.out_path(NAME, &format!("{trial}.forces.parquet"))
+    trial.axes.unwrap_or(cfg.ingest.axes).axis_map()
 }
 
 fn facts_json(rec: &Recording) -> serde_json::Value {
@@ -49,7 +33,7 @@ fn facts_json(rec: &Recording) -> serde_json::Value {
 
 impl Stage for Ingest {
     fn name(&self) -> &'static str {
-        NAME
+        STAGE
     }
     fn version(&self) -> u32 {
         1
@@ -70,54 +54,53 @@ impl Stage for Ingest {
         }
         Ok(Plan { inputs, config: json!({ "ingest": ctx.cfg.ingest, "trials": trials }) })
     }
-    fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
+    fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let cfg = ctx.cfg;
         let mut n_files = 0;
         for t in &ctx.subject.trials {
             let opts = ReadOptions { axes: axis_map(cfg, t), smartwheel_rate_hz: Some(cfg.ingest.smartwheel_rate_hz) };
-            let mut facts = serde_json::Map::new();
+            let mut seen = serde_json::Map::new();
             if let Some(m) = &t.markers {
-                let path = cfg.resolve(m);
+                let path = inputs.path(cfg.resolve(m))?;
                 let is_c3d = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
                 let rec = if is_c3d {
                     ingest_c3d_streaming(ctx, t, &path, opts.axes, out)?
                 } else {
-                    let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
-                    let mut markers = rec
+                    let rec = readers::read_path(&path, &opts)?;
+                    let mut m = rec
                         .stream("markers")
                         .cloned()
-                        .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
-                    tag(&mut markers, ctx, t);
-                    out.write_timeseries(markers_path(ctx, &t.name), &markers)?;
+                        .ok_or_else(|| StageError::content(&path, "no marker data in this file"))?;
+                    tag(&mut m, ctx, t);
+                    out.write_timeseries(markers(ctx, &t.name), &m)?;
                     if let Some(a) = rec.stream("analog").filter(|a| !a.channels.is_empty()) {
                         let mut a = a.clone();
                         tag(&mut a, ctx, t);
-                        out.write_timeseries(analog_path(ctx, &t.name), &a)?;
+                        out.write_timeseries(analog(ctx, &t.name), &a)?;
                     }
                     rec
                 };
-                facts.insert("markers".into(), facts_json(&rec));
+                seen.insert("markers".into(), facts_json(&rec));
                 n_files += 1;
             }
             if let Some(f) = &t.forces {
-                let path = cfg.resolve(f);
-                let rec = readers::read_path(&path, &opts).map_err(|e| StageError::new(e.to_string()))?;
-                let mut forces = rec
+                let path = inputs.path(cfg.resolve(f))?;
+                let rec = readers::read_path(&path, &opts)?;
+                let mut kinetics = rec
                     .streams
                     .iter()
                     .find(|s| s.name == "lever" || s.name == "kinetics")
                     .cloned()
-                    .ok_or_else(|| StageError::new(format!("{}: no force data in this file", path.display())))?;
+                    .ok_or_else(|| StageError::content(&path, "no force data in this file"))?;
                 if let Some(side) = t.force_side {
-                    forces.meta.insert("side".into(), format!("{side:?}").to_lowercase());
+                    kinetics.meta.insert("side".into(), side.name().to_string());
                 }
-                tag(&mut forces, ctx, t);
-                out.write_timeseries(forces_path(ctx, &t.name), &forces)?;
-                facts.insert("forces".into(), facts_json(&rec));
+                tag(&mut kinetics, ctx, t);
+                out.write_timeseries(forces(ctx, &t.name), &kinetics)?;
+                seen.insert("forces".into(), facts_json(&rec));
                 n_files += 1;
             }
-            let text = serde_json::to_vec_pretty(&facts).map_err(|e| StageError::new(e.to_string()))?;
-            out.write_bytes(ctx.out_path(NAME, &format!("{}.facts.json", t.name)), &text)?;
+            out.write_json(facts(ctx, &t.name), &serde_json::Value::Object(seen))?;
         }
         Ok(format!("{} trials, {n_files} files read", ctx.subject.trials.len()))
     }
@@ -143,40 +126,39 @@ fn ingest_c3d_streaming(
 ) -> Result<Recording, StageError> {
     use crate::parquet_io::SeriesWriter;
     use crate::readers::c3d::C3dStream;
-    let e = |e: &dyn std::fmt::Display| StageError::new(e.to_string());
-    let mut stream = C3dStream::open(path).map_err(|x| e(&x))?;
+    let mut stream = C3dStream::open(path)?;
     let header = stream.recording_header(axes);
     let mut mh = header
         .stream("markers")
         .filter(|m| !m.channels.is_empty())
         .cloned()
-        .ok_or_else(|| StageError::new(format!("{}: no marker data in this file", path.display())))?;
+        .ok_or_else(|| StageError::content(path, "no marker data in this file"))?;
     tag(&mut mh, ctx, t);
-    let mut mw = SeriesWriter::create(&out.reserve(markers_path(ctx, &t.name))?, &mh).map_err(|x| e(&x))?;
+    let mut mw = SeriesWriter::create(&out.reserve(markers(ctx, &t.name))?, &mh)?;
     let mut aw = match header.stream("analog").filter(|a| !a.channels.is_empty()) {
         Some(a) => {
             let mut a = a.clone();
             tag(&mut a, ctx, t);
-            Some(SeriesWriter::create(&out.reserve(analog_path(ctx, &t.name))?, &a).map_err(|x| e(&x))?)
+            Some(SeriesWriter::create(&out.reserve(analog(ctx, &t.name))?, &a)?)
         }
         None => None,
     };
-    while let Some(block) = stream.next_block(C3D_BLOCK_FRAMES, axes).map_err(|x| e(&x))? {
+    while let Some(block) = stream.next_block(C3D_BLOCK_FRAMES, axes)? {
         for s in block {
             match s.name.as_str() {
-                "markers" => mw.write_chunk(&s).map_err(|x| e(&x))?,
+                "markers" => mw.write_chunk(&s)?,
                 "analog" => {
                     if let Some(w) = aw.as_mut() {
-                        w.write_chunk(&s).map_err(|x| e(&x))?;
+                        w.write_chunk(&s)?;
                     }
                 }
                 _ => {}
             }
         }
     }
-    mw.finish().map_err(|x| e(&x))?;
+    mw.finish()?;
     if let Some(w) = aw {
-        w.finish().map_err(|x| e(&x))?;
+        w.finish()?;
     }
     Ok(header)
 }

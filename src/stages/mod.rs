@@ -1,15 +1,18 @@
-//! The stage runner. A stage declares its inputs (files), its config section and its
-//! code version; their hash is its fingerprint, kept in the subject's manifest with
-//! the outputs it wrote. `pipeline run` redoes only stages whose fingerprint or
-//! outputs changed (like make/DVC); `pipeline status` explains why a stage is stale.
+//! The stages: thin steps that resolve paths, read, call a domain function and write. A stage
+//! declares its inputs (files) and its config section in [`Stage::plan`], its code version, and
+//! writes only through [`Outputs`] to the paths [`outputs`] declares; the [`runner`] fingerprints
+//! the plan, keeps the manifest and commits the outputs (see there).
 //!
-//! Outputs go through [`Outputs`]: each is written to a temporary file and all are
-//! renamed into place only after the stage succeeded; the manifest is saved last.
-//! A killed run therefore leaves either the old state (stale, re-run next time) or the
-//! new one, never a partial file that looks fresh.
+//! Two kinds: [`Stage`]s run once per subject (derived/<subject>/); [`GroupStage`]s run once over
+//! all subjects after them (derived/group/, reports/group/). Both are cached, listed by
+//! `pipeline status` and committed the same way.
+//!
+//! A stage reads what it declared: [`Inputs::path`] hands out a path only when the plan listed it
+//! (else [`StageError::Undeclared`]), so the fingerprint covers every file the outputs depend on.
 
 pub mod cycles;
 pub mod envelopes;
+mod error;
 pub mod group;
 pub mod group_report;
 pub mod id;
@@ -18,14 +21,20 @@ pub mod ingest;
 pub mod manifest;
 pub mod model;
 pub mod optimize;
+pub mod outputs;
 pub mod preprocess;
+pub mod problem;
 pub mod report;
+pub mod runner;
+pub mod simulate;
 pub mod tune;
 pub mod validate;
 
+pub use error::{StageError, TrialContext};
+pub use runner::{Action, Freshness, RunOptions, StageOutcome, run_group, run_subject, status_group, status_subject};
+
 use crate::config::{Config, Subject};
-use manifest::{FileRecord, Hasher, Manifest, RunStatus, StageRecord, config_diff, fingerprint};
-use std::collections::BTreeMap;
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 /// Everything a stage of one subject needs.
@@ -36,10 +45,27 @@ pub struct StageCtx<'a> {
     pub dir: PathBuf,
 }
 
-impl StageCtx<'_> {
-    /// Path of a stage output: derived/<subject>/<stage>/<file>.
-    pub fn out_path(&self, stage: &str, file: &str) -> PathBuf {
-        self.dir.join(stage).join(file)
+impl<'a> StageCtx<'a> {
+    pub fn new(cfg: &'a Config, subject: &'a Subject) -> StageCtx<'a> {
+        StageCtx { cfg, subject, dir: cfg.derived_dir().join(&subject.id) }
+    }
+}
+
+/// Everything a group stage needs.
+pub struct GroupCtx<'a> {
+    pub cfg: &'a Config,
+    /// derived/group (the manifest's folder).
+    pub dir: PathBuf,
+}
+
+impl<'a> GroupCtx<'a> {
+    pub fn new(cfg: &'a Config) -> GroupCtx<'a> {
+        GroupCtx { cfg, dir: outputs::group::dir(cfg) }
+    }
+
+    /// A subject's stage context (to find that subject's outputs).
+    pub fn subject(&self, s: &'a Subject) -> StageCtx<'a> {
+        StageCtx::new(self.cfg, s)
     }
 }
 
@@ -49,14 +75,32 @@ pub struct Plan {
     pub config: serde_json::Value,
 }
 
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct StageError(pub String);
+/// The declared inputs of the running stage.
+pub struct Inputs {
+    declared: BTreeSet<PathBuf>,
+}
 
-impl StageError {
-    pub fn new(msg: impl Into<String>) -> Self {
-        StageError(msg.into())
+impl Inputs {
+    pub fn new(plan: &Plan) -> Inputs {
+        Inputs { declared: plan.inputs.iter().cloned().collect() }
     }
+
+    /// `p` when the plan declared it, else [`StageError::Undeclared`].
+    pub fn path(&self, p: PathBuf) -> Result<PathBuf, StageError> {
+        if self.declared.contains(&p) { Ok(p) } else { Err(StageError::Undeclared(p)) }
+    }
+
+    /// `p` when the plan declared it (an input the plan takes only when it exists).
+    pub fn optional(&self, p: PathBuf) -> Option<PathBuf> {
+        self.declared.contains(&p).then_some(p)
+    }
+}
+
+/// Whether a group stage can run now.
+pub enum Readiness {
+    Ready(Plan),
+    /// Not yet: some subject's outputs are missing (the reason says which).
+    Waiting(String),
 }
 
 /// Collects a stage's outputs as temporary files; the runner commits them.
@@ -72,15 +116,12 @@ impl Outputs {
         target: PathBuf,
         f: impl FnOnce(&Path) -> Result<(), StageError>,
     ) -> Result<(), StageError> {
-        if let Some(d) = target.parent() {
-            std::fs::create_dir_all(d).map_err(|e| StageError::new(format!("{}: {e}", d.display())))?;
-        }
-        let tmp = crate::atomic::temp_path(&target);
+        let tmp = self.reserve(target)?;
         if let Err(e) = f(&tmp) {
             std::fs::remove_file(&tmp).ok();
+            self.pending.pop();
             return Err(e);
         }
-        self.pending.push((tmp, target));
         Ok(())
     }
 
@@ -88,7 +129,7 @@ impl Outputs {
     /// that write several outputs in one pass). It is committed or discarded with the rest.
     pub fn reserve(&mut self, target: PathBuf) -> Result<PathBuf, StageError> {
         if let Some(d) = target.parent() {
-            std::fs::create_dir_all(d).map_err(|e| StageError::new(format!("{}: {e}", d.display())))?;
+            std::fs::create_dir_all(d).map_err(|e| StageError::io(d, e))?;
         }
         let tmp = crate::atomic::temp_path(&target);
         self.pending.push((tmp.clone(), target));
@@ -96,15 +137,27 @@ impl Outputs {
     }
 
     pub fn write_bytes(&mut self, target: PathBuf, bytes: &[u8]) -> Result<(), StageError> {
-        self.write(target, |tmp| {
-            std::fs::write(tmp, bytes).map_err(|e| StageError::new(format!("{}: {e}", tmp.display())))
-        })
+        self.write(target, |tmp| std::fs::write(tmp, bytes).map_err(|e| StageError::io(tmp, e)))
+    }
+
+    /// `value` as pretty-printed JSON.
+    pub fn write_json(&mut self, target: PathBuf, value: &serde_json::Value) -> Result<(), StageError> {
+        let bytes = serde_json::to_vec_pretty(value).map_err(|e| StageError::encode(&target, e))?;
+        self.write_bytes(target, &bytes)
     }
 
     pub fn write_timeseries(&mut self, target: PathBuf, ts: &crate::series::TimeSeries) -> Result<(), StageError> {
-        self.write(target, |tmp| {
-            crate::parquet_io::write_timeseries(ts, tmp).map_err(|e| StageError::new(e.to_string()))
-        })
+        self.write(target, |tmp| Ok(crate::parquet_io::write_timeseries(ts, tmp)?))
+    }
+
+    /// `table` as Parquet at `parquet` (with its metadata).
+    pub fn write_table(&mut self, parquet: PathBuf, table: &crate::tables::Table) -> Result<(), StageError> {
+        self.write(parquet, |tmp| Ok(table.write_parquet(tmp)?))
+    }
+
+    /// The targets registered so far.
+    pub fn targets(&self) -> impl Iterator<Item = &Path> {
+        self.pending.iter().map(|(_, t)| t.as_path())
     }
 
     fn discard(self) {
@@ -123,7 +176,7 @@ impl Outputs {
     }
 }
 
-/// One step of the pipeline.
+/// One step of the pipeline, run per subject.
 pub trait Stage: Sync {
     fn name(&self) -> &'static str;
     /// Bump when the stage's code changes its outputs.
@@ -132,8 +185,8 @@ pub trait Stage: Sync {
     fn upstream(&self) -> &'static [&'static str];
     /// Declared inputs and config section for this subject.
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError>;
-    /// Runs the stage; returns a one-line summary.
-    fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError>;
+    /// Runs the stage, reading only `inputs`; returns a one-line summary.
+    fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError>;
     /// Files the stage keeps across killed runs to resume from (e.g. the optimizer's checkpoints).
     /// They are not outputs: the runner removes them once the stage is fresh (skipped or done).
     fn resume_files(&self, _ctx: &StageCtx) -> Vec<PathBuf> {
@@ -141,7 +194,19 @@ pub trait Stage: Sync {
     }
 }
 
-/// All stages, in pipeline order.
+/// One step over all subjects, run after them.
+pub trait GroupStage: Sync {
+    fn name(&self) -> &'static str;
+    fn version(&self) -> u32;
+    /// Subject stages (and earlier group stages) whose outputs it reads. It runs in a
+    /// `pipeline run` whose selection includes all of them.
+    fn upstream(&self) -> &'static [&'static str];
+    /// Declared inputs and config, or why it cannot run yet.
+    fn plan(&self, ctx: &GroupCtx) -> Result<Readiness, StageError>;
+    fn run(&self, ctx: &GroupCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError>;
+}
+
+/// All subject stages, in pipeline order.
 pub fn all_stages() -> Vec<Box<dyn Stage>> {
     vec![
         Box::new(ingest::Ingest),
@@ -158,307 +223,12 @@ pub fn all_stages() -> Vec<Box<dyn Stage>> {
     ]
 }
 
+/// All group stages, in order.
+pub fn group_stages() -> Vec<Box<dyn GroupStage>> {
+    vec![Box::new(group::GroupTables), Box::new(group_report::GroupReport)]
+}
+
+/// Names of every stage: the subject stages, then the group stages.
 pub fn stage_names() -> Vec<&'static str> {
-    all_stages().iter().map(|s| s.name()).collect()
-}
-
-/// Freshness of one stage of one subject.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Freshness {
-    Fresh,
-    Stale(Vec<String>),
-    Failed(String),
-    NeverRun,
-}
-
-impl Freshness {
-    pub fn needs_run(&self) -> bool {
-        !matches!(self, Freshness::Fresh)
-    }
-    pub fn describe(&self) -> String {
-        match self {
-            Freshness::Fresh => "fresh".into(),
-            Freshness::Stale(why) => format!("stale: {}", why.join("; ")),
-            Freshness::Failed(e) => format!("failed: {e}"),
-            Freshness::NeverRun => "never run".into(),
-        }
-    }
-}
-
-fn rel(cfg: &Config, p: &Path) -> String {
-    p.strip_prefix(&cfg.root).unwrap_or(p).to_string_lossy().replace('\\', "/")
-}
-
-/// Current input records of a plan. Missing inputs are reported by name.
-fn input_records(cfg: &Config, plan: &Plan, hasher: &mut Hasher) -> Result<BTreeMap<String, FileRecord>, Vec<String>> {
-    let mut out = BTreeMap::new();
-    let mut missing = Vec::new();
-    for p in &plan.inputs {
-        let key = rel(cfg, p);
-        match hasher.record(&key, p) {
-            Ok(Some(r)) => {
-                out.insert(key, r);
-            }
-            Ok(None) => missing.push(format!("input {key} does not exist")),
-            Err(e) => missing.push(format!("input {key}: {e}")),
-        }
-    }
-    if missing.is_empty() { Ok(out) } else { Err(missing) }
-}
-
-/// A stage's plan with the records of its inputs as they are now.
-type Planned = (Plan, BTreeMap<String, FileRecord>);
-
-/// Compares a stage against its manifest record.
-fn evaluate(
-    stage: &dyn Stage,
-    ctx: &StageCtx,
-    record: Option<&StageRecord>,
-    hasher: &mut Hasher,
-) -> (Freshness, Option<Planned>) {
-    let plan = match stage.plan(ctx) {
-        Ok(p) => p,
-        Err(e) => return (Freshness::Failed(format!("cannot plan: {e}")), None),
-    };
-    let inputs = match input_records(ctx.cfg, &plan, hasher) {
-        Ok(i) => i,
-        Err(m) => {
-            let f = if record.is_some() { Freshness::Stale(m) } else { Freshness::NeverRun };
-            return (f, Some((plan, BTreeMap::new())));
-        }
-    };
-    let Some(rec) = record else { return (Freshness::NeverRun, Some((plan, inputs))) };
-    let mut why = Vec::new();
-    if rec.version != stage.version() {
-        why.push(format!("stage version {} -> {}", rec.version, stage.version()));
-    }
-    for d in config_diff(&rec.config, &plan.config) {
-        why.push(format!("config {d}"));
-    }
-    for (k, v) in &inputs {
-        match rec.inputs.get(k) {
-            None => why.push(format!("new input {k}")),
-            Some(old) if old.hash != v.hash => why.push(format!("input {k} changed")),
-            _ => {}
-        }
-    }
-    for k in rec.inputs.keys() {
-        if !inputs.contains_key(k) {
-            why.push(format!("input {k} no longer used"));
-        }
-    }
-    if rec.status == RunStatus::Failed {
-        let e = rec.error.clone().unwrap_or_default();
-        return (if why.is_empty() { Freshness::Failed(e) } else { Freshness::Stale(why) }, Some((plan, inputs)));
-    }
-    for (k, old) in &rec.outputs {
-        match hasher.record(k, &ctx.cfg.root.join(k)) {
-            Ok(Some(r)) if r.hash == old.hash => {}
-            Ok(Some(_)) => why.push(format!("output {k} was modified")),
-            _ => why.push(format!("output {k} is missing")),
-        }
-    }
-    let f = if why.is_empty() { Freshness::Fresh } else { Freshness::Stale(why) };
-    (f, Some((plan, inputs)))
-}
-
-/// Result of running (or skipping) one stage.
-#[derive(Debug, Clone)]
-pub struct StageOutcome {
-    pub stage: &'static str,
-    pub action: Action,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub enum Action {
-    Skipped,
-    Ran(String),
-    Failed(String),
-    BlockedBy(&'static str),
-}
-
-/// Options of one `run`.
-#[derive(Debug, Clone, Default)]
-pub struct RunOptions {
-    /// Only these stages (plus their stale upstream); empty = all.
-    pub stages: Vec<String>,
-    pub force: bool,
-}
-
-/// Stages selected by `only` plus everything upstream of them, in pipeline order.
-fn selected(stages: &[Box<dyn Stage>], only: &[String]) -> Vec<bool> {
-    if only.is_empty() {
-        return vec![true; stages.len()];
-    }
-    let mut want: std::collections::BTreeSet<String> = only.iter().cloned().collect();
-    let mut sel = vec![false; stages.len()];
-    for (i, s) in stages.iter().enumerate().rev() {
-        if want.contains(s.name()) {
-            sel[i] = true;
-            want.extend(s.upstream().iter().map(|u| u.to_string()));
-        }
-    }
-    sel
-}
-
-/// Runs the stale stages of one subject, in order. A failed stage blocks its downstream.
-pub fn run_subject(cfg: &Config, subject: &Subject, opts: &RunOptions, on_stage: &dyn Fn(&str)) -> Vec<StageOutcome> {
-    let dir = cfg.derived_dir().join(&subject.id);
-    crate::atomic::sweep_temporaries(&dir);
-    crate::atomic::sweep_temporaries(&cfg.reports_dir().join(&subject.id));
-    let ctx = StageCtx { cfg, subject, dir: dir.clone() };
-    let mut manifest = Manifest::load(&dir);
-    let mut hasher = Hasher::new(manifest.known_records());
-    let stages = all_stages();
-    let sel = selected(&stages, &opts.stages);
-    let mut outcomes = Vec::new();
-    let mut broken: Vec<&'static str> = Vec::new();
-    for (stage, sel) in stages.iter().zip(sel) {
-        if !sel {
-            continue;
-        }
-        on_stage(stage.name());
-        if let Some(b) = stage.upstream().iter().find(|u| broken.contains(u)) {
-            broken.push(stage.name());
-            outcomes.push(StageOutcome { stage: stage.name(), action: Action::BlockedBy(b) });
-            continue;
-        }
-        let (fresh, planned) = evaluate(stage.as_ref(), &ctx, manifest.stages.get(stage.name()), &mut hasher);
-        if !fresh.needs_run() && !opts.force {
-            // A killed forced re-run may have left resume state behind; the stage is fresh.
-            for f in stage.resume_files(&ctx) {
-                std::fs::remove_file(f).ok();
-            }
-            outcomes.push(StageOutcome { stage: stage.name(), action: Action::Skipped });
-            continue;
-        }
-        let action = match planned {
-            None => Action::Failed(fresh.describe()),
-            Some((plan, _)) => execute(stage.as_ref(), &ctx, plan, &mut manifest, &mut hasher),
-        };
-        if matches!(action, Action::Failed(_)) {
-            broken.push(stage.name());
-        } else {
-            for f in stage.resume_files(&ctx) {
-                std::fs::remove_file(f).ok();
-            }
-        }
-        outcomes.push(StageOutcome { stage: stage.name(), action });
-    }
-    outcomes
-}
-
-fn execute(stage: &dyn Stage, ctx: &StageCtx, plan: Plan, manifest: &mut Manifest, hasher: &mut Hasher) -> Action {
-    let cfg = ctx.cfg;
-    // Hash the inputs as they are before the run; a missing input fails the stage.
-    let inputs = match input_records(cfg, &plan, hasher) {
-        Ok(i) => i,
-        Err(m) => return fail(stage, ctx, &plan, BTreeMap::new(), manifest, m.join("; ")),
-    };
-    let mut outs = Outputs::default();
-    let result = stage.run(ctx, &mut outs);
-    match result {
-        Err(e) => {
-            outs.discard();
-            fail(stage, ctx, &plan, inputs, manifest, e.0)
-        }
-        Ok(summary) => {
-            // Outputs of an earlier run that this run did not write are removed, so no
-            // stale file remains that looks like part of the fresh result.
-            let old: Vec<String> =
-                manifest.stages.get(stage.name()).map(|r| r.outputs.keys().cloned().collect()).unwrap_or_default();
-            let written = match outs.commit() {
-                Ok(w) => w,
-                Err(e) => {
-                    return fail(stage, ctx, &plan, inputs, manifest, format!("cannot move outputs into place: {e}"));
-                }
-            };
-            let mut outputs = BTreeMap::new();
-            for p in &written {
-                let key = rel(cfg, p);
-                match hasher.record(&key, p) {
-                    Ok(Some(r)) => {
-                        outputs.insert(key, r);
-                    }
-                    _ => return fail(stage, ctx, &plan, inputs, manifest, format!("output {key} vanished")),
-                }
-            }
-            for k in old {
-                if !outputs.contains_key(&k) {
-                    std::fs::remove_file(cfg.root.join(&k)).ok();
-                }
-            }
-            let rec = StageRecord {
-                status: RunStatus::Ok,
-                version: stage.version(),
-                fingerprint: fingerprint(stage.version(), &plan.config, &inputs),
-                config: plan.config,
-                inputs,
-                outputs,
-                error: None,
-                summary: Some(summary.clone()),
-            };
-            manifest.stages.insert(stage.name().to_string(), rec);
-            if let Err(e) = manifest.save(&ctx.dir) {
-                return Action::Failed(format!("cannot save manifest: {e}"));
-            }
-            Action::Ran(summary)
-        }
-    }
-}
-
-fn fail(
-    stage: &dyn Stage,
-    ctx: &StageCtx,
-    plan: &Plan,
-    inputs: BTreeMap<String, FileRecord>,
-    manifest: &mut Manifest,
-    error: String,
-) -> Action {
-    // A failed stage keeps no outputs: remove the earlier run's files too, so nothing
-    // downstream can read a result that no longer matches the inputs.
-    if let Some(old) = manifest.stages.get(stage.name()) {
-        for k in old.outputs.keys() {
-            std::fs::remove_file(ctx.cfg.root.join(k)).ok();
-        }
-    }
-    let rec = StageRecord {
-        status: RunStatus::Failed,
-        version: stage.version(),
-        fingerprint: fingerprint(stage.version(), &plan.config, &inputs),
-        config: plan.config.clone(),
-        inputs,
-        outputs: BTreeMap::new(),
-        error: Some(error.clone()),
-        summary: None,
-    };
-    manifest.stages.insert(stage.name().to_string(), rec);
-    manifest.save(&ctx.dir).ok();
-    Action::Failed(error)
-}
-
-/// Freshness of every stage of one subject, without running anything. A stage whose
-/// upstream is not fresh is reported stale for that reason.
-pub fn status_subject(cfg: &Config, subject: &Subject) -> Vec<(&'static str, Freshness)> {
-    let dir = cfg.derived_dir().join(&subject.id);
-    let ctx = StageCtx { cfg, subject, dir: dir.clone() };
-    let manifest = Manifest::load(&dir);
-    let mut hasher = Hasher::new(manifest.known_records());
-    let mut out: Vec<(&'static str, Freshness)> = Vec::new();
-    for stage in all_stages() {
-        let (mut f, _) = evaluate(stage.as_ref(), &ctx, manifest.stages.get(stage.name()), &mut hasher);
-        if f == Freshness::Fresh {
-            let up: Vec<String> = stage
-                .upstream()
-                .iter()
-                .filter(|u| out.iter().any(|(n, uf)| n == *u && uf.needs_run()))
-                .map(|u| format!("upstream {u} is not fresh"))
-                .collect();
-            if !up.is_empty() {
-                f = Freshness::Stale(up);
-            }
-        }
-        out.push((stage.name(), f));
-    }
-    out
+    all_stages().iter().map(|s| s.name()).chain(group_stages().iter().map(|s| s.name())).collect()
 }

@@ -5,9 +5,13 @@
 
 use crate::util::{pipeline, scratch, text};
 use propel::config::{Config, TrialKind};
+use propel::cycles::trial::{channels_used, trial_cycles};
+use propel::kinetics::envelopes;
 use propel::parquet_io::read_timeseries;
-use propel::stages::{StageCtx, cycles, envelopes, group};
+use propel::stages::outputs::{cycles, group, preprocess};
+use propel::stages::{Action, GroupCtx, RunOptions, StageCtx, run_group};
 use propel::tables::Table;
+use propel::types::Side;
 use std::path::Path;
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -44,17 +48,19 @@ fn cycles_stage_on_the_shipped_sample() {
     let dir = scratch("cycles_stage");
     copy_dir(&src.join("raw"), &dir.join("raw"));
     std::fs::copy(src.join("pipeline.toml"), dir.join("pipeline.toml")).unwrap();
-    let registered = propel::stages::stage_names().contains(&"cycles");
-    let stage = if registered { "cycles" } else { "preprocess" };
-    let o = pipeline(&dir, &["run", "--stage", stage]);
+    let o = pipeline(&dir, &["run", "--stage", "cycles"]);
     assert!(o.status.success(), "{}", text(&o));
     let cfg = Config::load(&dir.join("pipeline.toml")).unwrap();
 
     let mut subject_env: Vec<(String, Table)> = Vec::new();
     for s in &cfg.subjects {
-        let ctx = StageCtx { cfg: &cfg, subject: s, dir: cfg.derived_dir().join(&s.id) };
+        let ctx = StageCtx::new(&cfg, s);
         let t = s.trials.iter().find(|t| t.kind == TrialKind::Propulsion).unwrap();
-        let tc = cycles::trial_cycles(&propel::stages::preprocess::output_path(&ctx, &t.name), t, &cfg.cycles).unwrap();
+        let side = t.force_side.unwrap_or(Side::Right);
+        let pre =
+            propel::parquet_io::read_channels(&preprocess::series(&ctx, &t.name), &channels_used(side, &cfg.cycles))
+                .unwrap();
+        let tc = trial_cycles(&pre, &t.name, t.interface, side, &cfg.cycles).unwrap();
         let truth: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join(format!("raw/{}/propulsion.truth.json", s.id))).unwrap())
                 .unwrap();
@@ -100,26 +106,15 @@ fn cycles_stage_on_the_shipped_sample() {
         }
         eprintln!("{}: worst push onset error {:.4} s", s.id, worst);
 
-        if registered {
-            // The stage wrote the same cycles, CSV beside Parquet, with units in the header.
-            let tab = Table::read_parquet(&cycles::cycles_path(&ctx, &t.name)).unwrap();
-            assert_eq!(tab.n_rows(), tc.cycles.len());
-            let csv = std::fs::read_to_string(cycles::cycles_path(&ctx, &t.name).with_extension("csv")).unwrap();
-            assert!(
-                csv.starts_with("index,push_onset_s,recovery_onset_s,end_s,cycle_time_s,push_time_s,push_percent,")
-            );
-            assert_eq!(csv.lines().count(), tc.cycles.len() + 1);
-            let st = std::fs::read_to_string(cycles::stats_path(&ctx).with_extension("csv")).unwrap();
-            assert!(
-                st.starts_with("trial,n_cycles,dropped_edge,dropped_gap,mean_cycle_time_s,sd_cycle_time_s,"),
-                "{st}"
-            );
-            assert!(st.lines().nth(2).unwrap().starts_with("all,"));
-        } else {
-            // Not registered yet: write what the stage writes, for the group below.
-            let stem = ctx.out_path("cycles", "stats");
-            cycles::subject_stats(&s.id, std::slice::from_ref(&tc)).unwrap().write_all(&stem, None).unwrap();
-        }
+        // The stage wrote the same cycles, CSV beside Parquet, with units in the header.
+        let tab = Table::read_parquet(&cycles::cycles(&ctx, &t.name)).unwrap();
+        assert_eq!(tab.n_rows(), tc.cycles.len());
+        let csv = std::fs::read_to_string(cycles::cycles_csv(&ctx, &t.name)).unwrap();
+        assert!(csv.starts_with("index,push_onset_s,recovery_onset_s,end_s,cycle_time_s,push_time_s,push_percent,"));
+        assert_eq!(csv.lines().count(), tc.cycles.len() + 1);
+        let st = std::fs::read_to_string(cycles::stats_csv(&ctx)).unwrap();
+        assert!(st.starts_with("trial,n_cycles,dropped_edge,dropped_gap,mean_cycle_time_s,sd_cycle_time_s,"), "{st}");
+        assert!(st.lines().nth(2).unwrap().starts_with("all,"));
 
         // Envelopes: truth torques over the detected cycles (library) vs over the truth events
         // (computed here).
@@ -152,17 +147,23 @@ fn cycles_stage_on_the_shipped_sample() {
         eprintln!("{}: worst envelope difference {:.4} of the range", s.id, worst_rel);
         let mut sum = envelopes::summary_table("s", &rows).unwrap();
         sum.meta.insert("subject".into(), s.id.clone());
-        if !registered || !envelopes::summary_path(&ctx).exists() {
-            sum.write_all(&ctx.out_path("envelopes", "summary"), Some(2)).unwrap();
-        }
+        // The run stopped at cycles: write the envelope summaries the group tables read.
+        let sp = propel::stages::outputs::envelopes::summary(&ctx);
+        assert!(!sp.exists());
+        sum.write_all(&sp.with_extension(""), Some(2)).unwrap();
         subject_env.push((s.id.clone(), sum));
     }
 
     // Group tables, cached like a stage.
-    let summary = group::run_group(&cfg, false).unwrap().expect("every subject has outputs");
+    let run = |force: bool| {
+        let o = run_group(&cfg, &RunOptions { stages: vec!["group".into()], force }, true);
+        assert_eq!(o.len(), 1, "{o:?}");
+        o[0].action.clone()
+    };
+    let Action::Ran(summary) = run(false) else { panic!("every subject has outputs") };
     eprintln!("{summary}");
     assert!(summary.contains("table1 with 14 joints"), "{summary}");
-    let g = group::group_dir(&cfg);
+    let g = group::dir(&cfg);
     for f in ["cycle_stats.parquet", "cycle_stats.csv", "cycle_stats.md", "table1.parquet", "table1.csv", "table1.md"] {
         assert!(g.join(f).exists(), "{f}");
     }
@@ -186,22 +187,23 @@ fn cycles_stage_on_the_shipped_sample() {
     let want = per.iter().sum::<f64>() / per.len() as f64;
     assert!((t1.floats("mean_tau_min_nm").unwrap()[row] - want).abs() < 1e-9);
     // Fresh on a second call; an input change or force re-runs it.
-    assert_eq!(group::run_group(&cfg, false).unwrap().as_deref(), Some("group: fresh"));
-    assert_ne!(group::run_group(&cfg, true).unwrap().as_deref(), Some("group: fresh"));
-    assert_eq!(group::run_group(&cfg, false).unwrap().as_deref(), Some("group: fresh"));
+    assert_eq!(run(false), Action::Skipped);
+    assert!(matches!(run(true), Action::Ran(_)));
+    assert_eq!(run(false), Action::Skipped);
     let sp = cfg.derived_dir().join("S03/envelopes/summary.parquet");
     let mut t = Table::read_parquet(&sp).unwrap();
     t.title.push_str(" (edited)");
     t.write_parquet(&sp).unwrap();
-    assert_ne!(group::run_group(&cfg, false).unwrap().as_deref(), Some("group: fresh"));
-    // A subject without cycle statistics: no group output.
-    std::fs::remove_file(cfg.derived_dir().join("S02/cycles/stats.parquet")).unwrap();
-    assert_eq!(group::run_group(&cfg, false).unwrap(), None);
+    assert!(matches!(run(false), Action::Ran(_)));
     // Torque limits: the paper's fixed limits, and from the group envelope.
-    let l = envelopes::load_torque_limits(&cfg, None, &["shoulder_elv_r", "elbow_flex_l", "wrist_dev_r"]).unwrap();
+    let t1 = Table::read_parquet(&group::table1(&GroupCtx::new(&cfg))).unwrap();
+    let l = envelopes::torque_limits(&cfg.envelopes, &["shoulder_elv_r", "elbow_flex_l", "wrist_dev_r"], None).unwrap();
     assert_eq!((l[0].max_nm, l[1].max_nm, l[2].min_nm), (25.0, 20.0, -10.0));
     let mut cfg2 = cfg.clone();
     cfg2.envelopes.limits = envelopes::LimitSource::Envelopes;
-    let l = envelopes::load_torque_limits(&cfg2, None, &["elbow_flex_r"]).unwrap();
+    let l = envelopes::torque_limits(&cfg2.envelopes, &["elbow_flex_r"], Some(&t1)).unwrap();
     assert!(l[0].min_nm < l[0].max_nm && l[0].source == "envelopes");
+    // A subject without cycle statistics: the group waits, writing nothing.
+    std::fs::remove_file(cfg.derived_dir().join("S02/cycles/stats.parquet")).unwrap();
+    assert!(matches!(run(false), Action::Waiting(_)));
 }

@@ -8,9 +8,9 @@
 //! inverse dynamics (derivatives, load transformation, model) from IK errors.
 
 use crate::util::{pipeline, scratch, text};
+use propel::kinetics::inverse_dynamics::{IdConfig, inverse_dynamics};
 use propel::model::urdf::load_isb_model as load_model;
 use propel::series::{Channel, ChannelKind, Samples, TimeSeries};
-use propel::stages::id::{IdConfig, inverse_dynamics};
 use propel::types::Side;
 use std::path::Path;
 

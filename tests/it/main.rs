@@ -9,6 +9,7 @@ mod id_stage;
 mod ik;
 mod ik_real;
 mod kill_resume;
+mod layering;
 mod mutation;
 mod optimize_stage;
 mod pipeline_cli;

@@ -202,13 +202,22 @@ fn reports_exports_and_playback_of_the_sample() {
     let o = pipeline(&d, &["run"]);
     let out = text(&o);
     assert!(o.status.success(), "{out}");
-    let done: Vec<&str> = out.lines().filter(|l| l.contains(" done: ")).collect();
+    let done: Vec<&str> = out.lines().filter(|l| l.contains(" done: ") && !l.starts_with("group ")).collect();
     assert_eq!(done.len(), 2, "{out}");
     assert!(done.iter().all(|l| l.split_whitespace().nth(1) == Some("report")), "{out}");
-    assert!(out.contains("group    group: fresh") && out.contains("group    group report:"), "{out}");
+    // The group tables are fresh; the group report is redrawn.
+    let group: Vec<&str> = out.lines().filter(|l| l.starts_with("group ")).collect();
+    assert!(group.iter().any(|l| l.split_whitespace().collect::<Vec<_>>() == ["group", "group", "fresh"]), "{out}");
+    assert!(group.iter().any(|l| l.contains("group_report") && l.contains("done: group report:")), "{out}");
+    assert_eq!(group.len(), 2, "{out}");
     assert_ne!(std::fs::read(d.join("reports/S01/figures/lever_angle.svg")).unwrap(), before, "band redrawn");
     assert!(std::fs::read_to_string(d.join("reports/S01/report.md")).unwrap().contains("± 2 SD"));
     // Nothing changed: nothing runs.
     let o = pipeline(&d, &["run"]);
-    assert!(text(&o).contains("everything is fresh") && text(&o).contains("group_report: fresh"), "{}", text(&o));
+    let out = text(&o);
+    assert!(out.contains("everything is fresh") && !out.contains(" done: "), "{out}");
+    assert!(
+        out.lines().any(|l| l.split_whitespace().collect::<Vec<_>>() == ["group", "group_report", "fresh"]),
+        "{out}"
+    );
 }

@@ -8,8 +8,10 @@
 
 use crate::util::{pipeline, sample_project, text};
 use propel::config::Config;
-use propel::stages::{StageCtx, cycles, validate};
+use propel::stages::StageCtx;
+use propel::stages::outputs::{cycles, validate};
 use propel::tables::Table;
+use propel::validation::LEVER_LENGTH_META;
 
 fn value(t: &Table, metric: &str, col: &str) -> f64 {
     let i = t.texts("metric").unwrap().iter().position(|m| m == metric).unwrap_or_else(|| panic!("no row {metric}"));
@@ -24,12 +26,18 @@ fn validate_stage_on_a_generated_sample() {
     let first = text(&o);
     let cfg = Config::load(&dir.join("pipeline.toml")).unwrap();
     for s in &cfg.subjects {
-        let ctx = StageCtx { cfg: &cfg, subject: s, dir: cfg.derived_dir().join(&s.id) };
-        for f in ["validation.parquet", "validation.csv", "validation.md", "curves.parquet", "summary.json"] {
-            assert!(ctx.out_path(validate::NAME, f).exists(), "{}: {f}\n{}", s.id, text(&o));
+        let ctx = StageCtx::new(&cfg, s);
+        for f in [
+            validate::table(&ctx),
+            validate::table_csv(&ctx),
+            validate::table_md(&ctx),
+            validate::curves(&ctx),
+            validate::summary(&ctx),
+        ] {
+            assert!(f.exists(), "{}: {}\n{}", s.id, f.display(), text(&o));
         }
-        let t = Table::read_parquet(&validate::validation_path(&ctx)).unwrap();
-        let stats = Table::read_parquet(&cycles::stats_path(&ctx)).unwrap();
+        let t = Table::read_parquet(&validate::table(&ctx)).unwrap();
+        let stats = Table::read_parquet(&cycles::stats(&ctx)).unwrap();
         let all = stats.texts("trial").unwrap().iter().position(|x| x == "all").unwrap();
         let stat = |c: &str| stats.floats(c).unwrap()[all];
         // The measured cycles are the cycles stage's: same count, same mean cycle time and push %.
@@ -47,10 +55,9 @@ fn validate_stage_on_a_generated_sample() {
         assert!(value(&t, "tau_max.elbow_flex_r", "measured").is_finite());
         // The simulated side is consistent with its cycle count.
         let n = value(&t, "cycles_found", "simulated");
-        let j: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(validate::summary_json_path(&ctx)).unwrap()).unwrap();
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(validate::summary(&ctx)).unwrap()).unwrap();
         assert_eq!(j["cycles_found"]["simulated"].as_f64().unwrap(), n);
-        assert_eq!(j["lever_length_source"], validate::LEVER_LENGTH_META);
+        assert_eq!(j["lever_length_source"], LEVER_LENGTH_META);
         assert!((j["lever_length_m"].as_f64().unwrap() - s.handle_distance_m).abs() < 1e-12);
         if n == 0.0 {
             assert!(value(&t, "cycle_time_s", "simulated").is_nan());
@@ -58,7 +65,7 @@ fn validate_stage_on_a_generated_sample() {
             assert!(value(&t, "cycle_time_s", "simulated") > 0.0);
             assert!(value(&t, "lever_shape_correlation", "difference").abs() <= 1.0);
         }
-        let md = std::fs::read_to_string(validate::validation_path(&ctx).with_extension("md")).unwrap();
+        let md = std::fs::read_to_string(validate::table_md(&ctx)).unwrap();
         assert!(md.contains("| lever_angle_range | ° |"), "{md}");
         eprintln!("{}: simulated cycles {n}\n{md}", s.id);
     }
@@ -67,7 +74,7 @@ fn validate_stage_on_a_generated_sample() {
     assert!(first.contains("validation with"), "{first}");
     let o = pipeline(&dir, &["run", "--stage", "envelopes"]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("group: fresh"), "{}", text(&o));
+    assert!(text(&o).contains("group    group        fresh"), "{}", text(&o));
     let g = Table::read_parquet(&dir.join("derived/group/validation.parquet")).unwrap();
     let i = g.texts("metric").unwrap().iter().position(|m| m == "cycle_time_s").unwrap();
     assert_eq!(g.floats("n_subjects").unwrap().len(), g.n_rows());

@@ -1,39 +1,37 @@
 //! The subject report's figures (SVG + PNG, one style: [`crate::report::plot`],
 //! [`crate::report::range`]), each from the outputs of the stage that made its data.
 
-use super::ReportConfig;
+use crate::paper;
+use crate::report::ReportConfig;
+use crate::report::ReportError;
 use crate::report::page::Figure;
 use crate::report::plot::{LineFigure, Series, Width};
-use crate::report::range::{Interval, RangeFigure, RangeSeries};
-use crate::stages::group::PAPER_TABLE1;
-use crate::stages::{Outputs, StageCtx, StageError};
+use crate::report::range::{Interval, RangeFigure, RangeSeries, paper_table1_series};
+use crate::stages::outputs::{cycles, envelopes, ik, optimize, report::figure, tune, validate};
+use crate::stages::{Inputs, Outputs, StageCtx, StageError};
 use crate::tables::Table;
 use std::path::{Path, PathBuf};
 
-pub(super) fn err(e: impl std::fmt::Display) -> StageError {
-    StageError::new(e.to_string())
-}
-
 pub(super) fn read_table(p: &Path) -> Result<Table, StageError> {
-    Table::read_parquet(p).map_err(|e| err(format!("{}: {e}", p.display())))
+    Ok(Table::read_parquet(p)?)
 }
 
 pub(super) fn column(t: &Table, p: &Path, name: &str) -> Result<Vec<f64>, StageError> {
-    t.floats(name).ok_or_else(|| err(format!("{}: no numeric column {name}", p.display())))
+    t.floats(name).ok_or_else(|| StageError::content(p, format!("no numeric column {name}")))
 }
 
 pub(super) fn read_json(p: &Path) -> Result<serde_json::Value, StageError> {
-    let b = std::fs::read(p).map_err(|e| err(format!("{}: {e}", p.display())))?;
-    serde_json::from_slice(&b).map_err(|e| err(format!("{}: {e}", p.display())))
+    let b = std::fs::read(p).map_err(|e| StageError::io(p, e))?;
+    serde_json::from_slice(&b).map_err(|e| StageError::encode(p, e))
 }
 
 /// Draws a figure and registers its files with `out`; returns the SVG's path.
 pub(super) fn commit(
     out: &mut Outputs,
     stem: &Path,
-    draw: impl FnOnce(&Path) -> Result<Vec<PathBuf>, String>,
+    draw: impl FnOnce(&Path) -> Result<Vec<PathBuf>, ReportError>,
 ) -> Result<PathBuf, StageError> {
-    let files = crate::report::draft_figure(stem, draw).map_err(err)?;
+    let files = crate::report::draft_figure(stem, draw)?;
     for (target, bytes) in &files {
         out.write_bytes(target.clone(), bytes)?;
     }
@@ -83,9 +81,9 @@ pub(super) fn lever_angle(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Figure, StageError> {
-    let p = ctx.out_path("validate", "curves.parquet");
+    let p = inputs.path(validate::curves(ctx))?;
     let c = read_table(&p)?;
     let pct = column(&c, &p, "percent")?;
     let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect::<Vec<f64>>();
@@ -111,7 +109,7 @@ pub(super) fn lever_angle(
         log_y: false,
     };
     Ok(Figure {
-        svg: line(out, cfg, &fig, &dir.join("figures/lever_angle"))?,
+        svg: line(out, cfg, &fig, &figure(ctx, "lever_angle"))?,
         caption: format!(
             "Lever angle over the normalised cycle (push onset to push onset): measured mean {} (band) and the \
              simulated best motion (dashed).",
@@ -126,11 +124,11 @@ pub(super) fn convergence(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Figure, StageError> {
-    let p = ctx.out_path("optimize", "convergence.parquet");
+    let p = inputs.path(optimize::convergence(ctx))?;
     let t = read_table(&p)?;
-    let algs = t.texts("algorithm").ok_or_else(|| err(format!("{}: no algorithm column", p.display())))?;
+    let algs = t.texts("algorithm").ok_or_else(|| StageError::content(&p, "no algorithm column"))?;
     let (ev, best) = (column(&t, &p, "evaluations")?, column(&t, &p, "best_so_far")?);
     let series: Vec<Series> = unique_in_order(algs.iter())
         .iter()
@@ -154,7 +152,7 @@ pub(super) fn convergence(
         log_y: false,
     };
     Ok(Figure {
-        svg: line(out, cfg, &fig, &dir.join("figures/convergence"))?,
+        svg: line(out, cfg, &fig, &figure(ctx, "convergence"))?,
         caption: "Optimizer convergence: best criterion so far (energy per distance, J/m) against objective \
                   evaluations, per algorithm."
             .into(),
@@ -167,9 +165,9 @@ pub(super) fn tuning(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<(Figure, String), StageError> {
-    let p = ctx.out_path("tune", "settings.parquet");
+    let p = inputs.path(tune::settings(ctx))?;
     let s = read_table(&p)?;
     let (len, crit) = (column(&s, &p, "lever_length_m")?, column(&s, &p, "criterion")?);
     let (gear, dx, dy) = (column(&s, &p, "gear_ratio")?, column(&s, &p, "pivot_dx_m")?, column(&s, &p, "pivot_dy_m")?);
@@ -190,7 +188,7 @@ pub(super) fn tuning(
             ser
         })
         .collect();
-    let rec = read_json(&ctx.out_path("tune", "recommendation.json"))?;
+    let rec = read_json(&inputs.path(tune::recommendation(ctx))?)?;
     let rec_text = match rec["setting"]["lever_length_m"].as_f64() {
         Some(l) => format!(
             "recommended: lever {:.3} m, G {:.2} (I = {:.1} J/m)",
@@ -209,7 +207,7 @@ pub(super) fn tuning(
         log_y: false,
     };
     let f = Figure {
-        svg: line(out, cfg, &fig, &dir.join("figures/tuning"))?,
+        svg: line(out, cfg, &fig, &figure(ctx, "tuning"))?,
         caption: "Virtual fitting: criterion I (J/m) of the re-optimised motion per lever length; each line one \
                   gear ratio and pivot offset."
             .into(),
@@ -223,14 +221,14 @@ pub(super) fn joint_angles(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Vec<Figure>, StageError> {
     let n = cfg.curve_points;
     let mut curves: Vec<[Vec<Vec<f64>>; 2]> = vec![[Vec::new(), Vec::new()]; JOINTS.len()];
-    for t in super::joint_trials(ctx) {
-        let ik_p = ctx.out_path("ik", &format!("{}.parquet", t.name));
-        let ts = crate::parquet_io::read_timeseries(&ik_p).map_err(|e| err(format!("{}: {e}", ik_p.display())))?;
-        let cyc_p = crate::stages::cycles::cycles_path(ctx, &t.name);
+    for t in ctx.subject.marker_trials() {
+        let ik_p = inputs.path(ik::angles(ctx, &t.name))?;
+        let ts = crate::parquet_io::read_timeseries(&ik_p)?;
+        let cyc_p = inputs.path(cycles::cycles(ctx, &t.name))?;
         let cyc = read_table(&cyc_p)?;
         let (t0, t1) = (column(&cyc, &cyc_p, "push_onset_s")?, column(&cyc, &cyc_p, "end_s")?);
         for (j, base) in JOINTS.iter().enumerate() {
@@ -276,7 +274,7 @@ pub(super) fn joint_angles(
             log_y: false,
         };
         figs.push(Figure {
-            svg: line(out, cfg, &fig, &dir.join(format!("figures/joint_{base}")))?,
+            svg: line(out, cfg, &fig, &figure(ctx, &format!("joint_{base}")))?,
             caption: format!(
                 "Measured {name} angle (IK) over the normalised cycle, both arms, mean {}.",
                 pm_label(cfg.band_sd)
@@ -294,11 +292,11 @@ pub(super) fn torque_ranges(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Vec<Figure>, StageError> {
-    let p = crate::stages::envelopes::summary_path(ctx);
+    let p = inputs.path(envelopes::summary(ctx))?;
     let t = read_table(&p)?;
-    let joints = t.texts("joint").ok_or_else(|| err(format!("{}: no joint column", p.display())))?.to_vec();
+    let joints = t.texts("joint").ok_or_else(|| StageError::content(&p, "no joint column"))?.to_vec();
     let (lo, lo_sd, hi, hi_sd) = (
         column(&t, &p, "mean_tau_min_nm")?,
         column(&t, &p, "sd_tau_min_nm")?,
@@ -311,14 +309,14 @@ pub(super) fn torque_ranges(
     for (stem, part, rows) in
         [("torque_ranges_shoulder", "shoulder", 0..3), ("torque_ranges_distal", "elbow, forearm and wrist", 3..7)]
     {
-        let paper = &PAPER_TABLE1[rows];
+        let paper = &paper::TABLE1[rows];
         let mut series = Vec::new();
         for (s, (sfx, label)) in [("_r", "right arm"), ("_l", "left arm")].iter().enumerate() {
             let intervals: Vec<Interval> = paper
                 .iter()
                 .enumerate()
                 .filter_map(|(c, pr)| {
-                    row(&format!("{}{sfx}", pr.1)).map(|i| Interval {
+                    row(&format!("{}{sfx}", pr.joint)).map(|i| Interval {
                         category: c,
                         lo: lo[i],
                         hi: hi[i],
@@ -334,18 +332,18 @@ pub(super) fn torque_ranges(
         if series.is_empty() {
             continue;
         }
-        series.push(crate::stages::group_report::paper_table1_series(paper, "paper Table 1 (mean ± SD)"));
+        series.push(paper_table1_series(paper, "paper Table 1 (mean ± SD)"));
         let fig = RangeFigure {
             title: format!("{}: joint torque range, {part}", ctx.subject.id),
             x_label: "joint torque (N·m)".into(),
-            categories: paper.iter().map(|pr| pr.0.to_string()).collect(),
+            categories: paper.iter().map(|pr| pr.paper_joint.to_string()).collect(),
             series,
             references: Vec::new(),
             width: Width::Double,
             png_scale: cfg.png_scale,
         };
         figs.push(Figure {
-            svg: commit(out, &dir.join(format!("figures/{stem}")), |s| fig.write(s))?,
+            svg: commit(out, &figure(ctx, stem), |s| fig.write(s))?,
             caption: format!(
                 "Range of joint torque, {part}: per arm the mean over cycles of each cycle's minimum and maximum \
                  (bar) with {} whiskers, beside the paper's Table 1 (mean ± SD over its 5 subjects; its signs are \
@@ -363,15 +361,15 @@ pub(super) fn cycle_stats(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Vec<Figure>, StageError> {
     let mut per_trial = Vec::new();
-    for t in crate::stages::cycles::propulsion_trials(ctx) {
-        let p = crate::stages::cycles::cycles_path(ctx, &t.name);
+    for t in ctx.subject.propulsion_trials() {
+        let p = inputs.path(cycles::cycles(ctx, &t.name))?;
         let c = read_table(&p)?;
         per_trial.push((t.name.clone(), column(&c, &p, "cycle_time_s")?, column(&c, &p, "push_percent")?));
     }
-    let paper = |m: &str| crate::stages::group::PAPER_CYCLE.iter().find(|x| x.0 == m).map_or(f64::NAN, |x| x.1);
+    let paper = |m: &str| paper::cycle_value(m).unwrap_or(f64::NAN);
     let mut figs = Vec::new();
     for (stem, metric, y_label, unit, pick) in [
         ("cycle_time", "cycle_time_s", "cycle time (s)", "s", 0usize),
@@ -407,7 +405,7 @@ pub(super) fn cycle_stats(
             log_y: false,
         };
         figs.push(Figure {
-            svg: line(out, cfg, &fig, &dir.join(format!("figures/{stem}")))?,
+            svg: line(out, cfg, &fig, &figure(ctx, stem))?,
             caption: format!(
                 "{} per detected cycle, each trial its own line, against the paper's mean ({reference} {unit}, dashed).",
                 y_label.split(" (").next().unwrap_or(y_label).replace("push phase", "Push phase share")
@@ -424,12 +422,12 @@ pub(super) fn marker_residuals(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
-    dir: &Path,
+    inputs: &Inputs,
 ) -> Result<Option<Figure>, StageError> {
     let mut names: Vec<String> = Vec::new();
     let mut per_trial: Vec<(String, Vec<(String, f64)>)> = Vec::new();
-    for t in super::joint_trials(ctx) {
-        let r = read_json(&ctx.out_path("ik", &format!("{}.report.json", t.name)))?;
+    for t in ctx.subject.marker_trials() {
+        let r = read_json(&inputs.path(ik::report(ctx, &t.name))?)?;
         let mut v = Vec::new();
         if let Some(m) = r["markers"].as_object() {
             for (name, x) in m {
@@ -490,7 +488,7 @@ pub(super) fn marker_residuals(
         png_scale: cfg.png_scale,
     };
     Ok(Some(Figure {
-        svg: commit(out, &dir.join("figures/marker_residuals"), |s| fig.write(s))?,
+        svg: commit(out, &figure(ctx, "marker_residuals"), |s| fig.write(s))?,
         caption: "Inverse kinematics: RMS distance between each measured marker and its model marker over the \
                   frames where it was seen (mm), per trial."
             .into(),

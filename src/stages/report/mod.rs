@@ -18,151 +18,100 @@
 //! IK, the levers and the simulated motion as Foxglove SceneUpdate messages, with joint-angle
 //! channels.
 //!
-//! `[report]` ([`ReportConfig`]) is this stage's config alone, so changing it reruns only this
+//! `[report]` ([`crate::report::ReportConfig`]) is this stage's config alone, so changing it reruns only this
 //! stage (and the group report).
 
 mod figures;
 mod playback;
 
-use super::{Outputs, Plan, Stage, StageCtx, StageError};
+use super::outputs::{cycles, envelopes, id, ik, model, optimize, preprocess, report::*, tune, validate};
+use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
 use crate::report::page::{Page, TextTable};
-use figures::{err, read_json, read_table};
-use serde::{Deserialize, Serialize};
+use figures::{read_json, read_table};
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 pub struct ReportStage;
 
-pub const NAME: &str = "report";
 const VERSION: u32 = 3;
-
-/// `[report]`: how the reports are drawn and what they include.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct ReportConfig {
-    /// PNG pixels per SVG pixel (1 SVG px = 0.25 mm at print size): 3 ≈ 300 dpi. 1..=8.
-    pub png_scale: u32,
-    /// Points of the time-normalised cycle curves over 0–100 %. 11..=1001.
-    pub curve_points: usize,
-    /// Half-width of the bands and whiskers, in standard deviations (> 0).
-    pub band_sd: f64,
-    /// Frames per second of derived/<s>/playback.mcap (0 = no playback file). 0..=240.
-    pub playback_hz: f64,
-    /// Write the OpenSim .mot/.sto exports.
-    pub opensim_exports: bool,
-}
-
-impl Default for ReportConfig {
-    fn default() -> Self {
-        ReportConfig { png_scale: 3, curve_points: 101, band_sd: 1.0, playback_hz: 25.0, opensim_exports: true }
-    }
-}
-
-impl ReportConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=8).contains(&self.png_scale) {
-            return Err(format!("png_scale = {} must be 1..=8", self.png_scale));
-        }
-        if !(11..=1001).contains(&self.curve_points) {
-            return Err(format!("curve_points = {} must be 11..=1001", self.curve_points));
-        }
-        if !(self.band_sd.is_finite() && self.band_sd > 0.0) {
-            return Err(format!("band_sd = {} must be > 0", self.band_sd));
-        }
-        if !(0.0..=240.0).contains(&self.playback_hz) {
-            return Err(format!("playback_hz = {} must be 0..=240 (0 = no playback file)", self.playback_hz));
-        }
-        Ok(())
-    }
-}
-
-/// reports/<subject>/.
-pub fn report_dir(ctx: &StageCtx) -> PathBuf {
-    ctx.cfg.reports_dir().join(&ctx.subject.id)
-}
-
-/// derived/<subject>/playback.mcap.
-pub fn playback_path(ctx: &StageCtx) -> PathBuf {
-    ctx.dir.join("playback.mcap")
-}
-
-/// Propulsion trials with markers (they have joint angles, torques and cycles).
-fn joint_trials<'a>(ctx: &StageCtx<'a>) -> Vec<&'a crate::config::Trial> {
-    super::cycles::propulsion_trials(ctx).filter(|t| t.markers.is_some()).collect()
-}
 
 /// Every file the stage reads.
 fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
     let mut v = vec![
-        ctx.out_path("validate", "curves.parquet"),
-        ctx.out_path("validate", "validation.csv"),
-        ctx.out_path("optimize", "convergence.parquet"),
-        ctx.out_path("optimize", "summary.json"),
-        super::optimize::best_motion_path(ctx),
-        ctx.out_path("tune", "settings.parquet"),
-        ctx.out_path("tune", "settings.csv"),
-        ctx.out_path("tune", "recommendation.json"),
-        super::envelopes::summary_path(ctx),
-        ctx.out_path("envelopes", "summary.csv"),
-        super::cycles::stats_path(ctx),
-        super::model::urdf_path(ctx),
+        validate::curves(ctx),
+        validate::table(ctx),
+        validate::table_csv(ctx),
+        optimize::convergence(ctx),
+        optimize::summary(ctx),
+        optimize::best_motion(ctx),
+        tune::settings(ctx),
+        tune::settings_csv(ctx),
+        tune::recommendation(ctx),
+        envelopes::summary(ctx),
+        envelopes::summary_csv(ctx),
+        cycles::stats(ctx),
+        cycles::stats_csv(ctx),
+        model::urdf(ctx),
     ];
-    for t in super::cycles::propulsion_trials(ctx) {
-        v.push(super::cycles::cycles_path(ctx, &t.name));
+    for t in ctx.subject.propulsion_trials() {
+        v.push(cycles::cycles(ctx, &t.name));
     }
-    for t in joint_trials(ctx) {
-        v.push(super::ik::output_path(ctx, &t.name));
-        v.push(ctx.out_path("ik", &format!("{}.report.json", t.name)));
-        v.push(super::id::output_path(ctx, &t.name));
-        v.push(super::preprocess::output_path(ctx, &t.name));
+    for t in ctx.subject.marker_trials() {
+        v.push(ik::angles(ctx, &t.name));
+        v.push(ik::report(ctx, &t.name));
+        v.push(id::torques(ctx, &t.name));
+        v.push(preprocess::series(ctx, &t.name));
     }
     v
 }
 
-fn copy(out: &mut Outputs, src: &Path, target: PathBuf) -> Result<PathBuf, StageError> {
-    let b = std::fs::read(src).map_err(|e| err(format!("{}: {e}", src.display())))?;
+fn copy(out: &mut Outputs, inputs: &Inputs, src: PathBuf, target: PathBuf) -> Result<PathBuf, StageError> {
+    let src = inputs.path(src)?;
+    let b = std::fs::read(&src).map_err(|e| StageError::io(&src, e))?;
     out.write_bytes(target.clone(), &b)?;
     Ok(target)
 }
 
 /// The OpenSim exports of every joint trial and of the simulated best motion.
-fn exports(ctx: &StageCtx, out: &mut Outputs, dir: &Path) -> Result<Vec<PathBuf>, StageError> {
+fn exports(ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<Vec<PathBuf>, StageError> {
     use crate::report::export::{angles_mot, torques_sto};
-    let read = |p: &Path| crate::parquet_io::read_timeseries(p).map_err(|e| err(format!("{}: {e}", p.display())));
+    let read = |p: PathBuf| -> Result<crate::series::TimeSeries, StageError> {
+        Ok(crate::parquet_io::read_timeseries(&inputs.path(p)?)?)
+    };
     let mut files = Vec::new();
     let mut put = |out: &mut Outputs, name: String, text: Option<String>| -> Result<(), StageError> {
         if let Some(t) = text {
-            let target = dir.join("exports").join(name);
+            let target = export(ctx, &name);
             out.write_bytes(target.clone(), t.as_bytes())?;
             files.push(target);
         }
         Ok(())
     };
-    for t in joint_trials(ctx) {
-        let ik = read(&super::ik::output_path(ctx, &t.name))?;
+    for t in ctx.subject.marker_trials() {
+        let ik = read(ik::angles(ctx, &t.name))?;
         put(
             out,
             format!("{}_ik.mot", t.name),
             angles_mot(&format!("{} {} joint angles", ctx.subject.id, t.name), &ik),
         )?;
-        let id = read(&super::id::output_path(ctx, &t.name))?;
+        let id = read(id::torques(ctx, &t.name))?;
         put(
             out,
             format!("{}_id.sto", t.name),
             torques_sto(&format!("{} {} joint torques", ctx.subject.id, t.name), &id),
         )?;
     }
-    let sim = read(&super::optimize::best_motion_path(ctx))?;
+    let sim = read(optimize::best_motion(ctx))?;
     put(out, "simulated_ik.mot".into(), angles_mot(&format!("{} simulated joint angles", ctx.subject.id), &sim))?;
     put(out, "simulated_id.sto".into(), torques_sto(&format!("{} simulated joint torques", ctx.subject.id), &sim))?;
     Ok(files)
 }
 
 /// Per-marker RMS residuals of every joint trial, from the IK reports (mm).
-fn residual_table(ctx: &StageCtx) -> Result<crate::tables::Table, StageError> {
+fn residual_table(ctx: &StageCtx, inputs: &Inputs) -> Result<crate::tables::Table, StageError> {
     let (mut trial, mut marker, mut frames, mut rms, mut weight) = (vec![], vec![], vec![], vec![], vec![]);
-    for t in joint_trials(ctx) {
-        let r = read_json(&ctx.out_path("ik", &format!("{}.report.json", t.name)))?;
+    for t in ctx.subject.marker_trials() {
+        let r = read_json(&inputs.path(ik::report(ctx, &t.name))?)?;
         for (name, x) in r["markers"].as_object().into_iter().flatten() {
             trial.push(t.name.clone());
             marker.push(name.clone());
@@ -172,21 +121,17 @@ fn residual_table(ctx: &StageCtx) -> Result<crate::tables::Table, StageError> {
         }
     }
     let mut tb = crate::tables::Table::new(format!("{}: IK residual per marker (mm)", ctx.subject.id));
-    tb.add_text("trial", trial).map_err(err)?;
-    tb.add_text("marker", marker).map_err(err)?;
-    tb.add_int("frames", frames).map_err(err)?;
-    tb.add_float("rms_residual_mm", rms).map_err(err)?;
-    tb.add_float("weight", weight).map_err(err)?;
+    tb.add_text("trial", trial)?;
+    tb.add_text("marker", marker)?;
+    tb.add_int("frames", frames)?;
+    tb.add_float("rms_residual_mm", rms)?;
+    tb.add_float("weight", weight)?;
     Ok(tb)
 }
 
 /// The validation rows worth a line on the page: (metric, measured, simulated), display units.
-fn validation_rows(ctx: &StageCtx) -> Result<Vec<Vec<String>>, StageError> {
-    let p = ctx.out_path("validate", "validation.parquet");
-    if !p.exists() {
-        return Ok(Vec::new());
-    }
-    let t = read_table(&p)?;
+fn validation_rows(ctx: &StageCtx, inputs: &Inputs) -> Result<Vec<Vec<String>>, StageError> {
+    let t = read_table(&inputs.path(validate::table(ctx))?)?;
     let (Some(m), Some(a), Some(b)) = (t.texts("metric"), t.floats("measured"), t.floats("simulated")) else {
         return Ok(Vec::new());
     };
@@ -207,7 +152,7 @@ fn validation_rows(ctx: &StageCtx) -> Result<Vec<Vec<String>>, StageError> {
 
 impl Stage for ReportStage {
     fn name(&self) -> &'static str {
-        NAME
+        STAGE
     }
 
     fn version(&self) -> u32 {
@@ -215,45 +160,44 @@ impl Stage for ReportStage {
     }
 
     fn upstream(&self) -> &'static [&'static str] {
-        &["validate", "tune"]
+        &[validate::STAGE, tune::STAGE]
     }
 
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
         Ok(Plan { inputs: input_files(ctx), config: json!({"subject": ctx.subject.id, "report": ctx.cfg.report}) })
     }
 
-    fn run(&self, ctx: &StageCtx, out: &mut Outputs) -> Result<String, StageError> {
+    fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let cfg = &ctx.cfg.report;
-        cfg.validate().map_err(|e| err(format!("[report] {e}")))?;
-        let dir = report_dir(ctx);
+        cfg.validate()?;
+        let dir = dir(ctx);
         let id = &ctx.subject.id;
 
-        let mut figs = vec![figures::lever_angle(ctx, cfg, out, &dir)?];
-        figs.extend(figures::joint_angles(ctx, cfg, out, &dir)?);
-        figs.extend(figures::torque_ranges(ctx, cfg, out, &dir)?);
-        figs.extend(figures::cycle_stats(ctx, cfg, out, &dir)?);
-        figs.push(figures::convergence(ctx, cfg, out, &dir)?);
-        let (tune_fig, rec_text) = figures::tuning(ctx, cfg, out, &dir)?;
+        let mut figs = vec![figures::lever_angle(ctx, cfg, out, inputs)?];
+        figs.extend(figures::joint_angles(ctx, cfg, out, inputs)?);
+        figs.extend(figures::torque_ranges(ctx, cfg, out, inputs)?);
+        figs.extend(figures::cycle_stats(ctx, cfg, out, inputs)?);
+        figs.push(figures::convergence(ctx, cfg, out, inputs)?);
+        let (tune_fig, rec_text) = figures::tuning(ctx, cfg, out, inputs)?;
         figs.push(tune_fig);
-        figs.extend(figures::marker_residuals(ctx, cfg, out, &dir)?);
+        figs.extend(figures::marker_residuals(ctx, cfg, out, inputs)?);
 
-        let t = dir.join("tables");
         let mut files = vec![
-            copy(out, &ctx.out_path("validate", "validation.csv"), t.join("validation.csv"))?,
-            copy(out, &ctx.out_path("tune", "settings.csv"), t.join("tune_settings.csv"))?,
-            copy(out, &ctx.out_path("envelopes", "summary.csv"), t.join("torque_envelopes.csv"))?,
-            copy(out, &super::cycles::stats_path(ctx).with_extension("csv"), t.join("cycle_stats.csv"))?,
+            copy(out, inputs, validate::table_csv(ctx), table(ctx, "validation.csv"))?,
+            copy(out, inputs, tune::settings_csv(ctx), table(ctx, "tune_settings.csv"))?,
+            copy(out, inputs, envelopes::summary_csv(ctx), table(ctx, "torque_envelopes.csv"))?,
+            copy(out, inputs, cycles::stats_csv(ctx), table(ctx, "cycle_stats.csv"))?,
         ];
-        let res = residual_table(ctx)?;
-        out.write_bytes(t.join("marker_residuals.csv"), res.to_csv().as_bytes())?;
-        files.push(t.join("marker_residuals.csv"));
+        let res = residual_table(ctx, inputs)?;
+        out.write_bytes(table(ctx, "marker_residuals.csv"), res.to_csv().as_bytes())?;
+        files.push(table(ctx, "marker_residuals.csv"));
         if cfg.opensim_exports {
-            files.extend(exports(ctx, out, &dir)?);
+            files.extend(exports(ctx, inputs, out)?);
         }
         let mut playback_note = String::from("no playback file ([report] playback_hz = 0)");
         if cfg.playback_hz > 0.0 {
-            let (bytes, counts) = playback::build(ctx, cfg.playback_hz)?;
-            out.write_bytes(playback_path(ctx), &bytes)?;
+            let (bytes, counts) = playback::build(ctx, inputs, cfg.playback_hz)?;
+            out.write_bytes(playback(ctx), &bytes)?;
             playback_note = format!(
                 "Playback for Foxglove: derived/{id}/playback.mcap ({} topics, {} messages, {:.1} MB)",
                 counts.len(),
@@ -262,7 +206,7 @@ impl Stage for ReportStage {
             );
         }
 
-        let opt = read_json(&ctx.out_path("optimize", "summary.json"))?;
+        let opt = read_json(&inputs.path(optimize::summary(ctx))?)?;
         let f = |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.1}"));
         let best_alg = opt["best_algorithm"].as_str().unwrap_or("?");
         let best_i = opt["algorithms"]
@@ -287,7 +231,7 @@ impl Stage for ReportStage {
             tables: vec![TextTable {
                 caption: "Measured vs simulated motion".into(),
                 header: vec!["metric".into(), "measured".into(), "simulated".into()],
-                rows: validation_rows(ctx)?,
+                rows: validation_rows(ctx, inputs)?,
                 note: "Full table: tables/validation.csv.".into(),
             }]
             .into_iter()
@@ -296,8 +240,8 @@ impl Stage for ReportStage {
             figures: figs,
             files,
         };
-        out.write_bytes(dir.join("report.md"), page.markdown(&dir).as_bytes())?;
-        out.write_bytes(dir.join("index.html"), page.html(&dir).as_bytes())?;
+        out.write_bytes(markdown(ctx), page.markdown(&dir).as_bytes())?;
+        out.write_bytes(index(ctx), page.html(&dir).as_bytes())?;
         Ok(format!("{} figures, {} files -> {}", page.figures.len(), page.files.len(), dir.display()))
     }
 }

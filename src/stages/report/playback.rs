@@ -2,16 +2,17 @@
 //! (`/measured/<trial>`: the preprocessed markers, the model posed by the trial's IK angles, the
 //! levers) and `/simulated` (the optimizer's best motion, replayed).
 //!
-//! Levers: drawn from the subject's chair pivots ([`crate::sim::job::subject_plant`], the chair
+//! Levers: drawn from the subject's chair pivots ([`crate::stages::simulate::subject_plant`], the chair
 //! the simulations use) to the handle at the lever angle. Measured trials have one measured lever
 //! angle (`lever_angle`, the instrumented side); both levers are drawn at it, as the inverse
 //! dynamics assume a mirror-symmetric push. Trials without a lever angle show no levers.
 
-use super::figures::err;
 use crate::report::playback::{Counts, LeverTrack, Source, playback_mcap};
 use crate::series::{Samples, TimeSeries};
 use crate::sim::plant::Plant;
-use crate::stages::{StageCtx, StageError};
+use crate::stages::outputs::{ik, model, optimize, preprocess};
+use crate::stages::{Inputs, StageCtx, StageError};
+use crate::types::Side;
 use std::collections::BTreeMap;
 
 fn scalar<'a>(ts: &'a TimeSeries, name: &str) -> Option<&'a [f64]> {
@@ -24,13 +25,13 @@ fn scalar<'a>(ts: &'a TimeSeries, name: &str) -> Option<&'a [f64]> {
 /// Both levers' tracks from per-side angle series on one time base (rad).
 fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]) -> Vec<LeverTrack> {
     let pivots = plant.params().pivot_m;
-    ["lever_angle_r", "lever_angle_l"]
+    Side::BOTH
         .iter()
-        .enumerate()
-        .filter_map(|(side, name)| {
+        .map(|s| s.index())
+        .filter_map(|side| {
             let a = angles[side]?;
             Some(LeverTrack {
-                name: (*name).into(),
+                name: format!("lever_angle_{}", Side::BOTH[side].letter()),
                 angle_rad: a.to_vec(),
                 rate_hz,
                 start_s,
@@ -41,19 +42,18 @@ fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]
 }
 
 /// The playback file's bytes and messages per topic, at `rate_hz` frames per second.
-pub(super) fn build(ctx: &StageCtx, rate_hz: f64) -> Result<(Vec<u8>, Counts), StageError> {
-    let read =
-        |p: &std::path::Path| crate::parquet_io::read_timeseries(p).map_err(|e| err(format!("{}: {e}", p.display())));
-    let model = crate::model::urdf::load_isb_model(&crate::stages::model::urdf_path(ctx)).map_err(err)?;
-    let params = crate::sim::job::subject_plant(ctx.cfg, ctx.subject, &model, &[]).map_err(err)?;
-    let plant = Plant::new(&model, params).map_err(err)?;
+pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Vec<u8>, Counts), StageError> {
+    let read = |p| -> Result<TimeSeries, StageError> { Ok(crate::parquet_io::read_timeseries(&inputs.path(p)?)?) };
+    let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
+    let params = crate::stages::simulate::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
+    let plant = Plant::new(&model, params)?;
     let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
-    for t in super::joint_trials(ctx) {
-        let ik = read(&crate::stages::ik::output_path(ctx, &t.name))?;
-        let markers = read(&crate::stages::preprocess::output_path(ctx, &t.name))?;
+    for t in ctx.subject.marker_trials() {
+        let ik = read(ik::angles(ctx, &t.name))?;
+        let markers = read(preprocess::series(ctx, &t.name))?;
         series.push((format!("/measured/{}", t.name), ik, Some(markers)));
     }
-    series.push(("/simulated".into(), read(&crate::stages::optimize::best_motion_path(ctx))?, None));
+    series.push(("/simulated".into(), read(optimize::best_motion(ctx))?, None));
     let mut sources = Vec::new();
     for (k, (topic, angles, markers)) in series.iter().enumerate() {
         let lever_tracks = match markers {
@@ -82,5 +82,5 @@ pub(super) fn build(ctx: &StageCtx, rate_hz: f64) -> Result<(Vec<u8>, Counts), S
     meta.insert("subject".to_string(), ctx.subject.id.clone());
     meta.insert("frame".to_string(), "isb: X forward, Y up, Z right (m); /tf places it in a Z-up world".to_string());
     meta.insert("generator".to_string(), format!("propel {}", env!("CARGO_PKG_VERSION")));
-    playback_mcap(&sources, rate_hz, &meta).map_err(err)
+    Ok(playback_mcap(&sources, rate_hz, &meta)?)
 }

@@ -1,8 +1,9 @@
-//! `pipeline simulate --subject ID --params FILE [--seconds T]`: one simulation of a subject's
-//! model in the chair, with its trajectory and metrics written to derived/<ID>/simulate/.
+//! `pipeline simulate --subject ID --params FILE [--seconds T]` (a command, not a cached stage):
+//! one simulation ([`crate::sim::run::simulate`]) of a subject's model in the chair, with its
+//! trajectory and metrics written to derived/<ID>/simulate/.
 //!
 //! The model is the subject's model stage output (derived/<ID>/model/model.urdf, ISB gravity). The
-//! plant starts from the chair ([`chair::plant_for_model`]): lever length = the subject's
+//! plant starts from the chair ([`crate::sim::chair::plant_for_model`]): lever length = the subject's
 //! `handle_distance_m`, total mass = the subject's `mass_kg` + 15 kg, pivots at the axle height
 //! 0.30 m, x = 0, z = ±(the model's right shoulder centre z + 0.02 m); keys of
 //! pipeline.toml's `[simulate.plant]` override these for every run, and the params file's `[plant]`
@@ -18,19 +19,22 @@
 //! [controller]
 //! preset = "hand_tuned"    # src/sim/run.rs hand_tuned(); or the full ControllerParams instead
 //! ```
-//! Outputs: `<name>.parquet` (the channels of [`super::run`]) and `<name>.summary.json` (metrics
+//! Outputs: `<name>.parquet` (the channels of [`crate::sim::run`]) and `<name>.summary.json` (metrics
 //! W_J, D, I = W_J / D, positive work, ∫τ², pushes, clutch engagement, grip error, the parameters),
 //! where `<name>` is the params file's stem; written atomically.
 
-use super::SimError;
-use super::chair;
-use super::controller::{Controller, ControllerParams};
-use super::plant::{Plant, PlantParams};
-use super::run::{hand_tuned, posture_guess, simulate};
-use crate::atomic::AtomicError;
-use crate::config::Config;
+use super::outputs::{model, simulate::*};
+use super::{StageCtx, StageError};
+use crate::config::{Config, Subject};
+use crate::model::Model;
+use crate::settings::SettingError;
+use crate::sim::SimError;
+use crate::sim::chair;
+use crate::sim::controller::{Controller, ControllerParams};
+use crate::sim::plant::{Plant, PlantParams};
+use crate::sim::run::{hand_tuned, posture_guess, simulate};
 use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,24 +60,26 @@ pub fn run_simulation(
     subject: &str,
     params_path: &Path,
     seconds: Option<f64>,
-) -> Result<String, SimError> {
+) -> Result<String, StageError> {
     let sub = cfg
         .subject(subject)
-        .ok_or_else(|| SimError::NoSubject { subject: subject.to_string(), config: cfg.path.clone() })?;
-    let text = std::fs::read_to_string(params_path)
-        .map_err(|source| SimError::Io { path: params_path.to_path_buf(), source })?;
-    let file: ParamsFile =
-        toml::from_str(&text).map_err(|source| SimError::ParamsFile { path: params_path.to_path_buf(), source })?;
-    let urdf = cfg.derived_dir().join(&sub.id).join("model").join("model.urdf");
+        .ok_or_else(|| StageError::NoSubject { subject: subject.to_string(), config: cfg.path.clone() })?;
+    let ctx = StageCtx::new(cfg, sub);
+    let text = std::fs::read_to_string(params_path).map_err(|e| StageError::io(params_path, e))?;
+    let file: ParamsFile = toml::from_str(&text).map_err(|e| StageError::encode(params_path, e))?;
+    let urdf = model::urdf(&ctx);
     if !urdf.is_file() {
-        return Err(SimError::NoModel { urdf, subject: sub.id.clone() });
+        return Err(StageError::Missing {
+            path: urdf,
+            hint: format!("run `pipeline run --subject {} --stage model` first", sub.id),
+        });
     }
     let model = crate::model::urdf::load_isb_model(&urdf)?;
     let plant_params = subject_plant(cfg, sub, &model, &[(&file.plant, format!("{} [plant]", params_path.display()))])?;
     let mut plant = Plant::new(&model, plant_params.clone())?;
     let (ctrl_params, mut state) = match file.controller {
         ControllerSpec::Preset { preset } if preset == "hand_tuned" => hand_tuned(&mut plant, &model)?,
-        ControllerSpec::Preset { preset } => return Err(SimError::UnknownPreset { preset }),
+        ControllerSpec::Preset { preset } => return Err(SimError::UnknownPreset { preset }.into()),
         ControllerSpec::Explicit(p) => {
             let a = file.start_lever_rad.unwrap_or(-0.28);
             let st = plant.initial_state([a; 2], &posture_guess(&model))?;
@@ -86,32 +92,28 @@ pub fn run_simulation(
     }
     let secs = seconds.or(file.seconds).unwrap_or(5.0);
     if !(secs > 0.0 && secs <= 3600.0) {
-        return Err(SimError::Seconds { seconds: secs });
+        return Err(SettingError::new("seconds", format!("{secs} must be within 0..3600")).into());
     }
     let rate = file.output_rate_hz.unwrap_or(100.0);
     let every = ((1.0 / rate) / plant_params.dt_s).round().max(1.0) as usize;
     let mut ctrl = Controller::new(&model, ctrl_params.clone())?;
     let r = simulate(&mut plant, &mut ctrl, &mut state, secs, every)?;
     let name = params_path.file_stem().and_then(|s| s.to_str()).unwrap_or("simulation");
-    let dir: PathBuf = cfg.derived_dir().join(&sub.id).join("simulate");
-    let traj = dir.join(format!("{name}.parquet"));
+    let traj = trajectory(&ctx, name);
     let mut ts = r.trajectory;
     ts.meta.insert("simulate.subject".into(), sub.id.clone());
     ts.meta.insert("simulate.params".into(), params_path.display().to_string());
-    crate::atomic::write_with(&traj, |tmp| crate::parquet_io::write_timeseries(&ts, tmp)).map_err(|e| match e {
-        AtomicError::Io(source) => SimError::Io { path: traj.clone(), source },
-        AtomicError::Inner(e) => SimError::Parquet(e),
-    })?;
+    let sj = self::summary(&ctx, name);
     let mut summary = r.summary;
     summary["subject"] = serde_json::json!(sub.id);
-    summary["plant"] = serde_json::to_value(&plant_params)?;
-    summary["controller"] = serde_json::to_value(&ctrl_params)?;
-    let sj = dir.join(format!("{name}.summary.json"));
-    let bytes = serde_json::to_vec_pretty(&summary)?;
-    crate::atomic::write_with(&sj, |tmp| std::fs::write(tmp, &bytes)).map_err(|e| {
-        let (AtomicError::Io(source) | AtomicError::Inner(source)) = e;
-        SimError::Io { path: sj.clone(), source }
+    summary["plant"] = serde_json::to_value(&plant_params).map_err(|e| StageError::encode(&sj, e))?;
+    summary["controller"] = serde_json::to_value(&ctrl_params).map_err(|e| StageError::encode(&sj, e))?;
+    let bytes = serde_json::to_vec_pretty(&summary).map_err(|e| StageError::encode(&sj, e))?;
+    crate::atomic::write_with(&traj, |tmp| crate::parquet_io::write_timeseries(&ts, tmp)).map_err(|e| match e {
+        crate::atomic::AtomicError::Io(source) => StageError::Io { path: traj.clone(), source },
+        crate::atomic::AtomicError::Inner(e) => StageError::Parquet(e),
     })?;
+    crate::atomic::write_bytes(&sj, &bytes).map_err(|e| StageError::io(&sj, e))?;
     let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     Ok(format!(
         "{}: {secs} s, distance {:.2} m, W_J {:.1} J, I = {:.1} J/m, {} pushes, max grip error {:.1} mm -> {}",
@@ -131,8 +133,8 @@ pub fn run_simulation(
 /// origin).
 pub fn subject_plant(
     cfg: &Config,
-    sub: &crate::config::Subject,
-    model: &crate::model::Model,
+    sub: &Subject,
+    model: &Model,
     extra: &[(&toml::Table, String)],
 ) -> Result<PlantParams, SimError> {
     let base = format!("{} [simulate.plant]", cfg.path.display());

@@ -1,0 +1,253 @@
+//! One subject's controller search, as values: the fixed parts of the problem ([`Setup`]: the
+//! model, the chair, the start posture, the hand-tuned set under the torque limits), the start
+//! points of a search ([`start_points`]), the generation loop ([`run_search`], with a callback
+//! after every generation for checkpoints), the replay of the best parameters ([`replay`],
+//! [`replay_metrics`]) and the convergence table ([`convergence_table`]).
+//!
+//! The optimize stage reads the files (model, torque limits, checkpoints) and writes the outputs;
+//! the tune stage runs the same set-up and search once per chair setting ([`super::tune`]).
+
+use super::config::{Init, OptimizeConfig};
+use super::genome::Genome;
+use super::problem::{Evaluation, Problem};
+use super::{Search, initial_population};
+use crate::model::Model;
+use crate::series::{Samples, TimeSeries};
+use crate::sim::SimError;
+use crate::sim::controller::{Controller, ControllerParams};
+use crate::sim::plant::{Plant, PlantParams, PlantState};
+use crate::sim::run::{SimResult, hand_tuned, simulate};
+use crate::tables::Table;
+use rayon::prelude::*;
+
+/// The fixed parts of one subject's problem.
+pub struct Setup {
+    pub model: Model,
+    pub plant: PlantParams,
+    pub start: PlantState,
+    /// The hand-tuned set for this plant with the configured torque limits (the base of every
+    /// decoded controller and the `hand_tuned` start point).
+    pub hand_tuned: ControllerParams,
+}
+
+impl Setup {
+    /// The set-up of `model` in `plant`: both levers at `start_lever_rad` (rad) at rest, the
+    /// hand-tuned set for this plant with the joint-torque `limits` ([min, max] N·m per model
+    /// joint, in model order).
+    pub fn new(model: Model, plant: PlantParams, start_lever_rad: f64, limits: &[[f64; 2]]) -> Result<Setup, SimError> {
+        let mut p = Plant::new(&model, plant.clone())?;
+        let (mut cp, st) = hand_tuned(&mut p, &model)?;
+        let start = p.initial_state([start_lever_rad; 2], &st.q)?;
+        cp.limits = limits.to_vec();
+        Ok(Setup { model, plant, start, hand_tuned: cp })
+    }
+
+    /// The problem of this set-up with `genome`, over `cfg`'s horizon and objective.
+    pub fn problem(&self, genome: Genome, cfg: &OptimizeConfig) -> Problem<'_> {
+        Problem {
+            model: &self.model,
+            plant: self.plant.clone(),
+            start: self.start.clone(),
+            genome,
+            base: self.hand_tuned.clone(),
+            horizon_s: cfg.horizon_s,
+            objective: cfg.objective.clone(),
+        }
+    }
+}
+
+/// One finished search and its best evaluation.
+pub struct Outcome {
+    pub search: Search,
+    pub best: Evaluation,
+}
+
+/// Runs `search` (new, or resumed from a checkpoint) on `problem` to its end, the candidates of
+/// each generation evaluated in parallel (rayon, results in candidate order); `after_generation`
+/// is called after every generation (e.g. to write a checkpoint) and its error stops the search.
+pub fn run_search<E>(
+    problem: &Problem,
+    mut search: Search,
+    mut after_generation: impl FnMut(&Search) -> Result<(), E>,
+) -> Result<Outcome, E> {
+    let eval = |xs: &[Vec<f64>]| -> Vec<f64> { xs.par_iter().map(|x| problem.evaluate(x).fitness).collect() };
+    while !search.done() {
+        search.step(&eval);
+        after_generation(&search)?;
+    }
+    let best = problem.evaluate(&search.best_x);
+    Ok(Outcome { search, best })
+}
+
+/// The start points of a search: the GA's initial population (or CMA-ES's mean first). With
+/// `init = "hand_tuned"` the population spreads around `seeds[0]` by `init_spread` and holds the
+/// other seeds as they are; with `init = "random"` it is uniform in the unit cube.
+pub fn start_points(cfg: &OptimizeConfig, genome: &Genome, seeds: &[Vec<f64>], seed: u64) -> Vec<Vec<f64>> {
+    let d = genome.len();
+    match cfg.init {
+        Init::Random => initial_population(d, cfg.ga.population, None, 0.0, seed),
+        Init::HandTuned => {
+            let mut pop =
+                initial_population(d, cfg.ga.population, seeds.first().map(Vec::as_slice), cfg.init_spread, seed);
+            for (slot, s) in pop.iter_mut().zip(seeds).skip(1) {
+                *slot = s.clone();
+            }
+            pop
+        }
+    }
+}
+
+/// The convergence table of several searches (with each search's seed): one row per search and
+/// generation (`algorithm, seed, restart, generation, evaluations, best_so_far, best, mean,
+/// worst, sigma`), fitness in the cost's unit.
+pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
+    let mut t = Table::new("optimizer convergence");
+    let mut alg = Vec::new();
+    let mut seeds = Vec::new();
+    let mut cols: [Vec<f64>; 8] = Default::default();
+    for (label, s) in searches {
+        for r in &s.history {
+            alg.push(label.to_string());
+            seeds.push(s.seed as i64);
+            let v = [
+                r.restart as f64,
+                r.generation as f64,
+                r.evaluations as f64,
+                r.best_so_far,
+                r.best,
+                r.mean,
+                r.worst,
+                r.sigma.unwrap_or(f64::NAN),
+            ];
+            for (c, x) in cols.iter_mut().zip(v) {
+                c.push(x);
+            }
+        }
+    }
+    let names = ["restart", "generation", "evaluations", "best_so_far", "best", "mean", "worst", "sigma"];
+    // Columns of equal length by construction: adding them cannot fail.
+    let _ = t.add_text("algorithm", alg);
+    let _ = t.add_int("seed", seeds);
+    for (n, c) in names.iter().zip(cols) {
+        let _ = t.add_float(n, c);
+    }
+    t
+}
+
+/// Replays `params` from the setup's start for `seconds` (100 Hz output).
+pub fn replay(setup: &Setup, params: &ControllerParams, seconds: f64) -> Result<SimResult, SimError> {
+    let mut plant = Plant::new(&setup.model, setup.plant.clone())?;
+    let mut ctrl = Controller::new(&setup.model, params.clone())?;
+    let mut state = setup.start.clone();
+    let every = ((0.01 / setup.plant.dt_s).round() as usize).max(1);
+    simulate(&mut plant, &mut ctrl, &mut state, seconds, every)
+}
+
+/// Lever range and cycles of a replayed trajectory: (min, max) of the right lever (rad), the mean
+/// time between push onsets (s; the start counts when it is a push; NaN without a completed cycle)
+/// and the number of completed cycles.
+pub fn replay_metrics(ts: &TimeSeries) -> (f64, f64, f64, usize) {
+    let col = |n: &str| match ts.channel(n).map(|c| &c.samples) {
+        Some(Samples::Scalar(v)) => v.clone(),
+        _ => Vec::new(),
+    };
+    let (lever, phase) = (col("lever_angle_r"), col("phase"));
+    let (lo, hi) = lever.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let dt = 1.0 / ts.rate_hz;
+    let onsets: Vec<f64> = (0..phase.len())
+        .filter(|&i| phase[i] == 1.0 && (i == 0 || phase[i - 1] == 0.0))
+        .map(|i| i as f64 * dt)
+        .collect();
+    let cycles = onsets.len().saturating_sub(1);
+    let ct = if cycles > 0 { (onsets[cycles] - onsets[0]) / cycles as f64 } else { f64::NAN };
+    (lo, hi, ct, cycles)
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::*;
+    use crate::optim::cmaes::CmaesConfig;
+    use crate::optim::ga::GaConfig;
+    use crate::optim::genome::GeneConfig;
+    use crate::optim::problem::ObjectiveConfig;
+    use crate::optim::{Algorithm, Search};
+
+    pub(crate) struct Fixture {
+        pub(crate) model: Model,
+        pub(crate) plant: PlantParams,
+        pub(crate) start: PlantState,
+        pub(crate) base: ControllerParams,
+    }
+
+    pub(crate) fn fixture() -> Fixture {
+        let (model, plant) = crate::sim::chair::sample_seating(1.71, 57.6, 0.375).unwrap();
+        let mut p = Plant::new(&model, plant.clone()).unwrap();
+        let (base, start) = hand_tuned(&mut p, &model).unwrap();
+        Fixture { model, plant, start, base }
+    }
+
+    pub(crate) fn problem(f: &Fixture, horizon_s: f64) -> Problem<'_> {
+        Problem {
+            model: &f.model,
+            plant: f.plant.clone(),
+            start: f.start.clone(),
+            genome: Genome::new(&f.model, &GeneConfig::default()).unwrap(),
+            base: f.base.clone(),
+            horizon_s,
+            objective: ObjectiveConfig::default(),
+        }
+    }
+
+    pub(crate) fn search(p: &Problem, alg: Algorithm, population: usize, generations: usize) -> Search {
+        let ga = GaConfig { population, generations, ..Default::default() };
+        let cfg = OptimizeConfig { ga: ga.clone(), ..Default::default() };
+        let start = start_points(&cfg, &p.genome, &[p.genome.encode(&p.base)], 11);
+        Search::new(alg, 11, ga, CmaesConfig::default(), start)
+    }
+
+    /// `run_search` without a callback.
+    pub(crate) fn run(p: &Problem, s: Search) -> Outcome {
+        run_search(p, s, |_| Ok::<(), ()>(())).unwrap()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_support::*;
+    use crate::optim::Algorithm;
+
+    /// Same seed, 1 and 2 worker threads: bit-identical best parameters and histories, for both
+    /// algorithms (the candidates are drawn serially; only the evaluations run in parallel).
+    #[test]
+    fn same_seed_gives_identical_results_on_one_and_two_threads() {
+        let f = fixture();
+        let p = problem(&f, 0.3);
+        for alg in [Algorithm::Ga, Algorithm::Cmaes] {
+            let run_on = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| run(&p, search(&p, alg, 6, 2)).search)
+            };
+            let (a, b) = (run_on(1), run_on(2));
+            assert_eq!(a.best_x, b.best_x, "{alg:?}");
+            assert_eq!(a.history, b.history, "{alg:?}");
+            assert_eq!(a.best_f.to_bits(), b.best_f.to_bits());
+        }
+    }
+
+    /// The GA improves on the hand-tuned start on the real problem (0.6 s horizon, 10 × 6
+    /// generations): the best criterion falls, the best-so-far never rises, and the best motion
+    /// still propels the chair through a completed cycle.
+    #[test]
+    fn ga_improves_on_the_hand_tuned_set() {
+        let f = fixture();
+        let p = problem(&f, 0.6);
+        let out = run(&p, search(&p, Algorithm::Ga, 10, 6));
+        let h = &out.search.history;
+        let start = p.evaluate(&p.genome.encode(&p.base)).fitness;
+        assert!(h[0].best <= start);
+        assert!(out.search.best_f < start, "{} vs hand-tuned {start}", out.search.best_f);
+        assert!(h.windows(2).all(|w| w[1].best_so_far <= w[0].best_so_far));
+        assert!(out.best.cycles >= 1 && out.best.distance_m > 0.02, "{:?}", out.best);
+        assert_eq!(out.best.fitness, out.search.best_f);
+    }
+}

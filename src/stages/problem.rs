@@ -1,0 +1,56 @@
+//! What the optimize and tune stages share: the config their problem depends on
+//! ([`problem_config`], part of both fingerprints), the subject's joint-torque limits
+//! ([`torque_limits`]: the fixed ones, or read from the declared envelopes summary) and the
+//! subject's set-up ([`subject_setup`]: the model stage's URDF in the subject's chair).
+
+use super::outputs::{envelopes, model};
+use super::{Inputs, StageCtx, StageError};
+use crate::kinetics::envelopes::{LimitSource, torque_limits as limits_of};
+use crate::optim::setup::Setup;
+use crate::tables::Table;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// The config the problem depends on: `[optimize]`, the torque-limit settings, `[simulate.plant]`
+/// and the subject's mass and lever length.
+pub fn problem_config(ctx: &StageCtx) -> serde_json::Value {
+    let e = &ctx.cfg.envelopes;
+    json!({
+        "optimize": ctx.cfg.optimize,
+        "limits": {"source": e.limits, "fixed_limits_nm": e.fixed_limits_nm, "envelope_sd_factor": e.envelope_sd_factor},
+        "plant": ctx.cfg.simulate.plant,
+        "subject": {"mass_kg": ctx.subject.mass_kg, "handle_distance_m": ctx.subject.handle_distance_m},
+    })
+}
+
+/// The files the problem reads: the model, and the envelopes summary when the limits come from it.
+pub fn problem_inputs(ctx: &StageCtx) -> Vec<PathBuf> {
+    let mut inputs = vec![model::urdf(ctx)];
+    if ctx.cfg.envelopes.limits == LimitSource::Envelopes {
+        inputs.push(envelopes::summary(ctx));
+    }
+    inputs
+}
+
+/// The subject's joint-torque limits ([min, max] N·m per joint of `joints`) by `[envelopes]`:
+/// fixed per joint group, or from the subject's envelopes summary (a declared input then).
+pub fn torque_limits(ctx: &StageCtx, inputs: &Inputs, joints: &[&str]) -> Result<Vec<[f64; 2]>, StageError> {
+    let table = match ctx.cfg.envelopes.limits {
+        LimitSource::Fixed => None,
+        LimitSource::Envelopes => Some(Table::read_parquet(&inputs.path(envelopes::summary(ctx))?)?),
+    };
+    Ok(limits_of(&ctx.cfg.envelopes, joints, table.as_ref())?.iter().map(|l| [l.min_nm, l.max_nm]).collect())
+}
+
+/// The subject's set-up: the model stage's URDF (ISB gravity) in the subject's chair
+/// ([`super::simulate::subject_plant`]: `[simulate.plant]` applied), both levers at
+/// `[optimize] start_lever_rad`, the hand-tuned set under the torque limits. Returns it with the
+/// limits.
+pub fn subject_setup(ctx: &StageCtx, inputs: &Inputs) -> Result<(Setup, Vec<[f64; 2]>), StageError> {
+    let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
+    let plant = super::simulate::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
+    let names: Vec<&str> = model.joints().iter().map(|j| j.name.as_str()).collect();
+    let limits = torque_limits(ctx, inputs, &names)?;
+    let setup = Setup::new(model, plant, ctx.cfg.optimize.start_lever_rad, &limits)?;
+    Ok((setup, limits))
+}
