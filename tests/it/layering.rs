@@ -9,8 +9,10 @@ use std::path::{Path, PathBuf};
 const FLOORS: &[&[&str]] = &[
     // pure values, no I/O policy
     &["types", "settings", "atomic", "series", "signal", "paper"],
-    // bytes <-> TimeSeries / tables
-    &["readers", "parquet_io", "tables"],
+    // bytes <-> TimeSeries
+    &["readers", "parquet_io"],
+    // plain column tables (Parquet, CSV, Markdown)
+    &["tables"],
     // the immutable Model
     &["model"],
     // algorithms over (Model, Data)
@@ -29,8 +31,10 @@ const FLOORS: &[&[&str]] = &[
     &["config"],
     // thin stages: resolve paths, read, call, write, declare outputs
     &["stages"],
-    // the binary and its tools
-    &["cli", "bench", "inspect", "dynamics_cli"],
+    // the binary's tools and benchmarks
+    &["bench", "inspect", "dynamics_cli"],
+    // the command line
+    &["cli"],
 ];
 
 fn floor(module: &str) -> Option<usize> {
