@@ -191,6 +191,20 @@ impl TimeSeries {
     pub fn channel_mut(&mut self, name: &str) -> Option<&mut Channel> {
         self.channels.iter_mut().find(|c| c.name == name)
     }
+    /// The samples of scalar channel `name` (None when there is none, or it is 3-D).
+    pub fn scalar(&self, name: &str) -> Option<&[f64]> {
+        match &self.channel(name)?.samples {
+            Samples::Scalar(v) => Some(v),
+            Samples::Point(_) => None,
+        }
+    }
+    /// The samples of 3-D channel `name` (None when there is none, or it is scalar).
+    pub fn point(&self, name: &str) -> Option<&[[f64; 3]]> {
+        match &self.channel(name)?.samples {
+            Samples::Point(v) => Some(v),
+            Samples::Scalar(_) => None,
+        }
+    }
     /// Adds a channel; its length must equal `self.len`.
     pub fn push(&mut self, ch: Channel) {
         debug_assert_eq!(ch.samples.len(), self.len, "channel {} length", ch.name);

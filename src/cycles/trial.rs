@@ -23,24 +23,10 @@
 use super::stats::{self, CycleSignals, CycleStats, StatsGroup};
 use super::{Cycle, contact_trace, detect_cycles, handrim_contacts, lever::lever_cycles, remove_offsets};
 use super::{CyclesConfig, CyclesError, HandrimSignal};
-use crate::series::{Samples, TimeSeries};
+use crate::series::TimeSeries;
 use crate::tables::Table;
 use crate::types::{Interface, Side};
 use serde_json::json;
-
-fn scalar(ts: &TimeSeries, name: &str) -> Option<Vec<f64>> {
-    match &ts.channel(name)?.samples {
-        Samples::Scalar(v) => Some(v.clone()),
-        Samples::Point(_) => None,
-    }
-}
-
-fn point(ts: &TimeSeries, name: &str) -> Option<Vec<[f64; 3]>> {
-    match &ts.channel(name)?.samples {
-        Samples::Point(v) => Some(v.clone()),
-        Samples::Scalar(_) => None,
-    }
-}
 
 /// The cycles of one trial and what was dropped.
 #[derive(Debug, Clone)]
@@ -142,11 +128,11 @@ pub fn trial_cycles(
     };
     match interface {
         Interface::Lever => {
-            let angle = scalar(ts, "lever_angle").ok_or_else(|| missing("`lever_angle`"))?;
-            let force = point(ts, "force").ok_or_else(|| missing("`force`"))?;
+            let angle = ts.scalar("lever_angle").map(<[f64]>::to_vec).ok_or_else(|| missing("`lever_angle`"))?;
+            let force = ts.point("force").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`force`"))?;
             let ft: Vec<f64> = force.iter().map(|f| f[1]).collect();
             let fmag: Vec<f64> = force.iter().map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()).collect();
-            let mz: Option<Vec<f64>> = point(ts, "moment").map(|m| m.iter().map(|v| v[2]).collect());
+            let mz: Option<Vec<f64>> = ts.point("moment").map(<[[f64; 3]]>::to_vec).map(|m| m.iter().map(|v| v[2]).collect());
             let found = lever_cycles(&angle, &ft, rate, start, &cfg.lever);
             let kept = keep(&found.cycles, &[&angle, &fmag], rate, start);
             let sig = CycleSignals {
@@ -166,9 +152,9 @@ pub fn trial_cycles(
         }
         Interface::Handrim if ts.channel("moment").is_some() => {
             let hc = &cfg.handrim;
-            let mut force = point(ts, "force").ok_or_else(|| missing("`force`"))?;
-            let mut moment = point(ts, "moment").ok_or_else(|| missing("`moment`"))?;
-            let theta = scalar(ts, "wheel_angle");
+            let mut force = ts.point("force").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`force`"))?;
+            let mut moment = ts.point("moment").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`moment`"))?;
+            let theta = ts.scalar("wheel_angle").map(<[f64]>::to_vec);
             let sign = hc.mz_sign(side);
             let signal = |f: &[[f64; 3]], m: &[[f64; 3]]| -> Vec<f64> {
                 match hc.signal {
@@ -235,8 +221,8 @@ pub fn trial_cycles(
             finish("handrim_kinetic", kept, 0, 0, sig, &curves, notes)
         }
         Interface::Handrim => {
-            let h = point(ts, hand).ok_or_else(|| missing(&format!("hand marker `{hand}`")))?;
-            let a = point(ts, axle).ok_or_else(|| missing(&format!("axle marker `{axle}`")))?;
+            let h = ts.point(hand).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("hand marker `{hand}`")))?;
+            let a = ts.point(axle).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("axle marker `{axle}`")))?;
             let rule = kc.rule;
             let found = handrim_contacts(&h, &a, rate, start, &rule);
             let comps: Vec<Vec<f64>> = (0..2)

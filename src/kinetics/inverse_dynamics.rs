@@ -159,19 +159,26 @@ impl IdConfig {
     }
 }
 
+/// Scalar channel `name` of `ts` with `ts.len` samples, else an error naming it (`what`: the
+/// series' role).
 fn scalar<'a>(ts: &'a TimeSeries, name: &str, what: &'static str) -> Result<&'a [f64], KineticsError> {
-    match ts.channel(name).map(|c| &c.samples) {
-        Some(Samples::Scalar(v)) if v.len() == ts.len => Ok(v),
-        Some(_) => Err(KineticsError::WrongChannel { what, name: name.into(), kind: "scalar", len: ts.len }),
-        None => Err(KineticsError::NoChannel { what, name: name.into() }),
+    match ts.scalar(name) {
+        Some(v) if v.len() == ts.len => Ok(v),
+        _ if ts.channel(name).is_some() => {
+            Err(KineticsError::WrongChannel { what, name: name.into(), kind: "scalar", len: ts.len })
+        }
+        _ => Err(KineticsError::NoChannel { what, name: name.into() }),
     }
 }
 
+/// 3-D channel `name` of `ts` with `ts.len` samples, else an error naming it.
 fn point<'a>(ts: &'a TimeSeries, name: &str, what: &'static str) -> Result<&'a [[f64; 3]], KineticsError> {
-    match ts.channel(name).map(|c| &c.samples) {
-        Some(Samples::Point(v)) if v.len() == ts.len => Ok(v),
-        Some(_) => Err(KineticsError::WrongChannel { what, name: name.into(), kind: "3-D", len: ts.len }),
-        None => Err(KineticsError::NoChannel { what, name: name.into() }),
+    match ts.point(name) {
+        Some(v) if v.len() == ts.len => Ok(v),
+        _ if ts.channel(name).is_some() => {
+            Err(KineticsError::WrongChannel { what, name: name.into(), kind: "3-D", len: ts.len })
+        }
+        _ => Err(KineticsError::NoChannel { what, name: name.into() }),
     }
 }
 

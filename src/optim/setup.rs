@@ -12,7 +12,7 @@ use super::genome::Genome;
 use super::problem::{Evaluation, Problem};
 use super::{Search, initial_population};
 use crate::model::Model;
-use crate::series::{Samples, TimeSeries};
+use crate::series::TimeSeries;
 use crate::sim::SimError;
 use crate::sim::controller::{Controller, ControllerParams};
 use crate::sim::plant::{Plant, PlantParams, PlantState};
@@ -147,11 +147,7 @@ pub fn replay(setup: &Setup, params: &ControllerParams, seconds: f64) -> Result<
 /// time between push onsets (s; the start counts when it is a push; NaN without a completed cycle)
 /// and the number of completed cycles.
 pub fn replay_metrics(ts: &TimeSeries) -> (f64, f64, f64, usize) {
-    let col = |n: &str| match ts.channel(n).map(|c| &c.samples) {
-        Some(Samples::Scalar(v)) => v.clone(),
-        _ => Vec::new(),
-    };
-    let (lever, phase) = (col("lever_angle_r"), col("phase"));
+    let (lever, phase) = (ts.scalar("lever_angle_r").unwrap_or(&[]), ts.scalar("phase").unwrap_or(&[]));
     let (lo, hi) = lever.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
     let dt = 1.0 / ts.rate_hz;
     let onsets: Vec<f64> = (0..phase.len())

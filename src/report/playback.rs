@@ -251,10 +251,7 @@ pub fn playback_mcap(
         let q_cols: Vec<Option<&[f64]>> = model
             .joints()
             .iter()
-            .map(|j| match a.channel(&format!("q.{}", j.name)).map(|c| &c.samples) {
-                Some(Samples::Scalar(v)) => Some(v.as_slice()),
-                _ => None,
-            })
+            .map(|j| a.scalar(&format!("q.{}", j.name)))
             .collect();
         let markers: Vec<(&str, &[[f64; 3]])> = src
             .markers

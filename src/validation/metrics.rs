@@ -170,14 +170,6 @@ pub fn lever_windows(angle: Signal, tangential_n: &[f64], rule: &LeverRule, skip
     out
 }
 
-/// The samples of scalar channel `name`.
-pub fn scalar<'a>(ts: &'a TimeSeries, name: &str) -> Option<&'a [f64]> {
-    match &ts.channel(name)?.samples {
-        Samples::Scalar(v) => Some(v.as_slice()),
-        Samples::Point(_) => None,
-    }
-}
-
 /// Scalar channels `<prefix><joint>` of a series as (joint, signal).
 pub fn prefixed<'a>(ts: &'a TimeSeries, prefix: &str) -> Vec<(String, Signal<'a>)> {
     ts.channels
@@ -214,8 +206,8 @@ pub fn simulated_motion(
     n_points: usize,
 ) -> Result<(Motion, SimCycles), ValidationError> {
     let (an, cn) = (format!("lever_angle_{}", side.letter()), format!("clutch_torque_{}", side.letter()));
-    let angle = scalar(ts, &an).ok_or(ValidationError::NoChannel(an))?;
-    let torque = scalar(ts, &cn).ok_or(ValidationError::NoChannel(cn))?;
+    let angle = ts.scalar(&an).ok_or(ValidationError::NoChannel(an))?;
+    let torque = ts.scalar(&cn).ok_or(ValidationError::NoChannel(cn))?;
     if !(lever_length_m.is_finite() && lever_length_m > 0.0) {
         return Err(ValidationError::LeverLength(lever_length_m));
     }
@@ -442,7 +434,7 @@ mod tests {
     use std::f64::consts::PI;
 
     fn col(ts: &TimeSeries, name: &str) -> Vec<f64> {
-        scalar(ts, name).unwrap().to_vec()
+        ts.scalar(name).unwrap().to_vec()
     }
 
     /// The lever rule on the simulated lever angle and clutch torque / L finds the pushes the

@@ -8,19 +8,12 @@
 //! dynamics assume a mirror-symmetric push. Trials without a lever angle show no levers.
 
 use crate::report::playback::{Counts, LeverTrack, Source, playback_mcap};
-use crate::series::{Samples, TimeSeries};
+use crate::series::TimeSeries;
 use crate::sim::plant::Plant;
 use crate::stages::outputs::{ik, model, optimize, preprocess};
 use crate::stages::{Inputs, StageCtx, StageError};
 use crate::types::Side;
 use std::collections::BTreeMap;
-
-fn scalar<'a>(ts: &'a TimeSeries, name: &str) -> Option<&'a [f64]> {
-    match ts.channel(name).map(|c| &c.samples) {
-        Some(Samples::Scalar(v)) => Some(v.as_slice()),
-        _ => None,
-    }
-}
 
 /// Both levers' tracks from per-side angle series on one time base (rad).
 fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]) -> Vec<LeverTrack> {
@@ -58,14 +51,14 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
     for (k, (topic, angles, markers)) in series.iter().enumerate() {
         let lever_tracks = match markers {
             Some(m) => {
-                let a = scalar(m, "lever_angle");
+                let a = m.scalar("lever_angle");
                 levers(&plant, m.rate_hz, m.start_s, [a, a])
             }
             None => levers(
                 &plant,
                 angles.rate_hz,
                 angles.start_s,
-                [scalar(angles, "lever_angle_r"), scalar(angles, "lever_angle_l")],
+                [angles.scalar("lever_angle_r"), angles.scalar("lever_angle_l")],
             ),
         };
         let colour = if k + 1 == series.len() { [0.835, 0.369, 0.0, 1.0] } else { [0.0, 0.447, 0.698, 1.0] };
