@@ -396,12 +396,12 @@ fn dispatch(cli: Cli) -> i32 {
                 "optimize" => {
                     crate::bench::bench_optimize(&algorithm, generations.min(100_000), sigma0, !full_covariance)
                 }
-                "ik" => crate::ik::standalone::bench_ik(&urdf, &ik_csv),
+                "ik" => crate::bench::ik::bench_ik(&urdf, &ik_csv),
                 "measure" => crate::bench::bench_measure(&dir, minutes),
                 "sim" => crate::bench::bench_sim(iters.min(100_000)),
                 "ingest" => crate::bench::bench_ingest(&dir, minutes, rate_hz, markers),
                 "dynamics" => {
-                    let text = crate::dynamics::bench::bench_dynamics(&urdf, iters);
+                    let text = crate::bench::dynamics::bench_dynamics(&urdf, iters);
                     if text.starts_with("error:") { Err(text) } else { Ok(text) }
                 }
                 _ => crate::bench::bench_noop(&cli.config, repeats),

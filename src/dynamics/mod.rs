@@ -9,7 +9,6 @@
 //! | [`crba`] | joint-space mass matrix M(q) |
 //! | [`aba`] | forward dynamics qdd = M⁻¹(tau + Jᵀ f_ext − C qd − g) |
 //! | [`energy`] | kinetic and potential energy |
-//! | [`bench`] | timing of the above |
 //!
 //! # Spatial vectors
 //!
@@ -31,7 +30,6 @@
 //! the handle: pass its negation.
 
 pub mod aba;
-pub mod bench;
 pub mod crba;
 pub mod energy;
 pub mod jacobian;

@@ -9,6 +9,11 @@
 //!   the asked length (markers and lever CSV; the joins are jumps the IK absorbs), then
 //!   ingest, preprocess and model untimed and `ik`, `id` each in a child process: wall time,
 //!   frames/s, µs per frame and peak RSS.
+//! * [`dynamics`] (`bench dynamics`): ns per call of the rigid-body algorithms on a model.
+//! * [`ik`] (`bench ik`): the anchors' IK workload, ns per frame.
+
+pub mod dynamics;
+pub mod ik;
 
 use crate::readers::c3d::{C3dWriteError, C3dWriteSpec, C3dWriter};
 use rand::{RngExt, SeedableRng};

@@ -8,7 +8,7 @@
 //! Markers: the model's (from its sidecar file) or, if it has none, the origins of the links
 //! whose names contain "hand" (else of the leaf links).
 
-use super::{
+use crate::dynamics::{
     Data, aba, crba, forward_kinematics, frames_forward_kinematics, gravity_torques, kinetic_energy, marker_jacobians,
     nonlinear_effects, rnea, update_marker_positions,
 };
