@@ -24,10 +24,30 @@
 //! (N·m), and `m_<i>_<j>` = M(q) row-major (kg·m²). Numbers are written so that they read back
 //! to the same f64.
 
-use crate::dynamics::{Data, aba, crba, gravity_torques, rnea};
+use crate::dynamics::{Data, DynamicsError, aba, crba, gravity_torques, rnea};
 use crate::model::{Model, urdf};
 use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// What can go wrong running `pipeline dynamics`: the file and line at fault and why.
+#[derive(Debug, thiserror::Error)]
+pub enum StatesError {
+    #[error(transparent)]
+    Urdf(#[from] urdf::UrdfError),
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// Something wrong with line `line` of the states file `file`.
+    #[error("{file}: line {line}: {message}")]
+    Line { file: String, line: usize, message: String },
+    #[error("{file}: no header row (expected columns q0..q{last})")]
+    NoHeader { file: String, last: usize },
+    #[error("{file}: line {line}: {source}")]
+    Dynamics { file: String, line: usize, source: DynamicsError },
+}
+
+fn line_err(file: &str, line: usize, message: impl Into<String>) -> StatesError {
+    StatesError::Line { file: file.to_string(), line, message: message.into() }
+}
 
 /// Column indices of the input groups.
 struct Columns {
@@ -46,7 +66,7 @@ fn find_group(
     line: usize,
     prefix: &str,
     bare_names: bool,
-) -> Result<Option<Vec<usize>>, String> {
+) -> Result<Option<Vec<usize>>, StatesError> {
     let pos = |name: &str| header.iter().position(|h| h == name);
     let mut found = Vec::with_capacity(model.nq());
     let mut missing = Vec::new();
@@ -64,11 +84,15 @@ fn find_group(
     } else if found.is_empty() && !bare_names {
         Ok(None)
     } else {
-        Err(format!(
-            "{file}: line {line}: the {prefix} columns are incomplete: missing {} (expected {prefix}0..{prefix}{} or {prefix}_<joint name>{})",
-            missing.join(", "),
-            model.nq().saturating_sub(1),
-            if bare_names { " or the joint names" } else { "" }
+        Err(line_err(
+            file,
+            line,
+            format!(
+                "the {prefix} columns are incomplete: missing {} (expected {prefix}0..{prefix}{} or {prefix}_<joint name>{})",
+                missing.join(", "),
+                model.nq().saturating_sub(1),
+                if bare_names { " or the joint names" } else { "" }
+            ),
         ))
     }
 }
@@ -108,22 +132,24 @@ fn num(v: f64) -> String {
 
 /// Runs the dynamics on every row of `states_csv` and writes `out_csv` (see the module docs).
 /// Returns a one-line summary.
-pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<String, String> {
-    let mut model = urdf::load_file(urdf).map_err(|e| e.to_string())?;
+pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<String, StatesError> {
+    let mut model = urdf::load_file(urdf)?;
     let file = states_csv.display().to_string();
-    let reader = BufReader::new(std::fs::File::open(states_csv).map_err(|e| format!("{file}: {e}"))?);
+    let reader = BufReader::new(
+        std::fs::File::open(states_csv).map_err(|source| StatesError::Io { path: states_csv.into(), source })?,
+    );
     let mut lines = reader.lines().enumerate();
     let n = model.nq();
     // header
     let (hline, header_text) = loop {
         match lines.next() {
-            None => return Err(format!("{file}: no header row (expected columns q0..q{})", n.saturating_sub(1))),
+            None => return Err(StatesError::NoHeader { file, last: n.saturating_sub(1) }),
             Some((k, l)) => {
-                let l = l.map_err(|e| format!("{file}: line {}: {e}", k + 1))?;
+                let l = l.map_err(|e| line_err(&file, k + 1, e.to_string()))?;
                 let t = l.trim().trim_start_matches('\u{feff}');
                 if let Some(g) = gravity_comment(t) {
                     let g = g.ok_or_else(|| {
-                        format!("{file}: line {}: expected '# gravity: gx gy gz' (three numbers, m/s²)", k + 1)
+                        line_err(&file, k + 1, "expected '# gravity: gx gy gz' (three numbers, m/s²)")
                     })?;
                     model.set_gravity(g);
                     continue;
@@ -169,15 +195,15 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
     let (mut q, mut qd, mut qdd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut rows = 0usize;
     let mut cells: Vec<f64> = Vec::with_capacity(cols.width);
-    let write = |tmp: &Path| -> Result<(), String> {
-        let f = std::fs::File::create(tmp).map_err(|e| format!("{}: {e}", out_csv.display()))?;
+    let write = |tmp: &Path| -> Result<(), StatesError> {
+        let io = |source: std::io::Error| StatesError::Io { path: out_csv.into(), source };
+        let f = std::fs::File::create(tmp).map_err(io)?;
         let mut w = std::io::BufWriter::new(f);
-        let io = |e: std::io::Error| format!("{}: {e}", out_csv.display());
         writeln!(w, "{}", out_header.join(",")).map_err(io)?;
         let mut rec: Vec<String> = Vec::with_capacity(out_header.len());
         for (k, l) in lines {
             let line_no = k + 1;
-            let l = l.map_err(|e| format!("{file}: line {line_no}: {e}"))?;
+            let l = l.map_err(|e| line_err(&file, line_no, e.to_string()))?;
             let t = l.trim();
             if t.is_empty() || t.starts_with('#') {
                 continue;
@@ -188,16 +214,20 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
                     if cell.is_empty() {
                         continue;
                     }
-                    return Err(format!("{file}: line {line_no}: more fields than the {} header columns", cols.width));
+                    return Err(line_err(
+                        &file,
+                        line_no,
+                        format!("more fields than the {} header columns", cols.width),
+                    ));
                 }
                 let v = parse_cell(&cell).ok_or_else(|| {
                     let name = header.get(c).map(String::as_str).unwrap_or("");
-                    format!("{file}: line {line_no}: column '{name}': '{cell}' is not a number")
+                    line_err(&file, line_no, format!("column '{name}': '{cell}' is not a number"))
                 })?;
                 cells.push(v);
             }
             if cells.len() != cols.width {
-                return Err(format!("{file}: line {line_no}: {} fields, the header has {}", cells.len(), cols.width));
+                return Err(line_err(&file, line_no, format!("{} fields, the header has {}", cells.len(), cols.width)));
             }
             let get = |idx: &[usize], dst: &mut [f64]| {
                 for (d, &c) in dst.iter_mut().zip(idx) {
@@ -212,7 +242,7 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
             if let Some(c) = cols.time {
                 rec.push(num(cells.get(c).copied().unwrap_or(f64::NAN)));
             }
-            let e = |e: crate::dynamics::DynamicsError| format!("{file}: line {line_no}: {e}");
+            let e = |source: DynamicsError| StatesError::Dynamics { file: file.clone(), line: line_no, source };
             if let Some(c) = &cols.qdd {
                 get(c, &mut qdd);
                 rec.extend(rnea(&model, &mut data, &q, &qd, &qdd, &[]).map_err(e)?.iter().map(|v| num(*v)));
@@ -234,7 +264,10 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
         w.flush().map_err(io)?;
         Ok(())
     };
-    crate::atomic::write_with(out_csv, write).map_err(|e| e.to_string())?;
+    crate::atomic::write_with(out_csv, write).map_err(|e| match e {
+        crate::atomic::AtomicError::Io(source) => StatesError::Io { path: out_csv.into(), source },
+        crate::atomic::AtomicError::Inner(e) => e,
+    })?;
     let mut what = Vec::new();
     if cols.qdd.is_some() {
         what.push("rnea");
@@ -289,13 +322,13 @@ mod tests {
         assert!(v[1].is_nan() && v[3].is_nan());
         // errors name file and line
         std::fs::write(d.join("bad.csv"), "q0,qd0\n0.1,x\n").unwrap();
-        let e = run_dynamics(&d.join("p.urdf"), &d.join("bad.csv"), &d.join("o2.csv")).unwrap_err();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("bad.csv"), &d.join("o2.csv")).unwrap_err().to_string();
         assert!(e.contains("bad.csv") && e.contains("line 2") && e.contains("'x'"), "{e}");
         std::fs::write(d.join("none.csv"), "a,b\n1,2\n").unwrap();
-        let e = run_dynamics(&d.join("p.urdf"), &d.join("none.csv"), &d.join("o3.csv")).unwrap_err();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("none.csv"), &d.join("o3.csv")).unwrap_err().to_string();
         assert!(e.contains("q columns are incomplete"), "{e}");
         std::fs::write(d.join("g.csv"), "# gravity: 0 0\nq0\n0.1\n").unwrap();
-        let e = run_dynamics(&d.join("p.urdf"), &d.join("g.csv"), &d.join("o5.csv")).unwrap_err();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("g.csv"), &d.join("o5.csv")).unwrap_err().to_string();
         assert!(e.contains("line 1") && e.contains("gravity"), "{e}");
         // gravity G along +x: the mass at (−l sin θ, 0, −l cos θ) has V = m G l sin θ, so the
         // holding torque is g(θ) = m G l cos θ, m G l at θ = 0
@@ -306,7 +339,7 @@ mod tests {
         let v: Vec<f64> = out.lines().nth(1).unwrap().split(',').map(|c| c.parse().unwrap()).collect();
         assert!((v[0] - m * G * l).abs() < 1e-13, "{v:?}");
         std::fs::write(d.join("short.csv"), "q0,qd0\n0.1\n").unwrap();
-        let e = run_dynamics(&d.join("p.urdf"), &d.join("short.csv"), &d.join("o4.csv")).unwrap_err();
+        let e = run_dynamics(&d.join("p.urdf"), &d.join("short.csv"), &d.join("o4.csv")).unwrap_err().to_string();
         assert!(e.contains("line 2") && e.contains("fields"), "{e}");
         assert!(!d.join("o4.csv").exists());
         std::fs::remove_dir_all(&d).ok();

@@ -6,10 +6,19 @@ use crate::series::{Recording, Samples, TimeSeries};
 use std::fmt::Write;
 use std::path::Path;
 
+/// A file `pipeline inspect` cannot read.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    #[error(transparent)]
+    Read(#[from] crate::readers::ReadError),
+    #[error(transparent)]
+    Parquet(#[from] crate::parquet_io::ParquetIoError),
+}
+
 /// Text description of a recording or of a propel Parquet file.
-pub fn inspect_path(path: &Path, opts: &ReadOptions) -> Result<String, String> {
+pub fn inspect_path(path: &Path, opts: &ReadOptions) -> Result<String, InspectError> {
     if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("parquet")) {
-        let ts = crate::parquet_io::read_timeseries(path).map_err(|e| e.to_string())?;
+        let ts = crate::parquet_io::read_timeseries(path)?;
         let rec = Recording {
             format: "propel Parquet".into(),
             source: path.display().to_string(),
@@ -18,7 +27,7 @@ pub fn inspect_path(path: &Path, opts: &ReadOptions) -> Result<String, String> {
         };
         return Ok(describe(&rec));
     }
-    let rec = readers::read_path(path, opts).map_err(|e| e.to_string())?;
+    let rec = readers::read_path(path, opts)?;
     Ok(describe(&rec))
 }
 

@@ -124,7 +124,7 @@ pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let opts = crate::synth::SampleOptions { subjects: 1, duration_s: 60.0, ..crate::synth::SampleOptions::shipped() };
     let t = Instant::now();
-    crate::synth::write_sample(dir, &opts)?;
+    crate::synth::write_sample(dir, &opts).map_err(|e| e.to_string())?;
     let repeats = minutes.ceil().max(1.0) as usize;
     let raw = dir.join("raw").join("S01");
     if repeats > 1 {

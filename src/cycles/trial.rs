@@ -132,7 +132,8 @@ pub fn trial_cycles(
             let force = ts.point("force").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`force`"))?;
             let ft: Vec<f64> = force.iter().map(|f| f[1]).collect();
             let fmag: Vec<f64> = force.iter().map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()).collect();
-            let mz: Option<Vec<f64>> = ts.point("moment").map(<[[f64; 3]]>::to_vec).map(|m| m.iter().map(|v| v[2]).collect());
+            let mz: Option<Vec<f64>> =
+                ts.point("moment").map(<[[f64; 3]]>::to_vec).map(|m| m.iter().map(|v| v[2]).collect());
             let found = lever_cycles(&angle, &ft, rate, start, &cfg.lever);
             let kept = keep(&found.cycles, &[&angle, &fmag], rate, start);
             let sig = CycleSignals {
@@ -221,8 +222,10 @@ pub fn trial_cycles(
             finish("handrim_kinetic", kept, 0, 0, sig, &curves, notes)
         }
         Interface::Handrim => {
-            let h = ts.point(hand).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("hand marker `{hand}`")))?;
-            let a = ts.point(axle).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("axle marker `{axle}`")))?;
+            let h =
+                ts.point(hand).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("hand marker `{hand}`")))?;
+            let a =
+                ts.point(axle).map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing(&format!("axle marker `{axle}`")))?;
             let rule = kc.rule;
             let found = handrim_contacts(&h, &a, rate, start, &rule);
             let comps: Vec<Vec<f64>> = (0..2)

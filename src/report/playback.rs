@@ -248,11 +248,7 @@ pub fn playback_mcap(
         };
         let model = src.model;
         let a = src.angles;
-        let q_cols: Vec<Option<&[f64]>> = model
-            .joints()
-            .iter()
-            .map(|j| a.scalar(&format!("q.{}", j.name)))
-            .collect();
+        let q_cols: Vec<Option<&[f64]>> = model.joints().iter().map(|j| a.scalar(&format!("q.{}", j.name))).collect();
         let markers: Vec<(&str, &[[f64; 3]])> = src
             .markers
             .map(|m| {

@@ -42,9 +42,7 @@ fn measured_trial(ctx: &StageCtx, inputs: &Inputs, t: &Trial, n_points: usize) -
     let windows = windows_from_table(&ct).map_err(|e| StageError::content(&cp, e.to_string()))?;
     let pp = inputs.path(preprocess::series(ctx, &t.name))?;
     let pre = crate::parquet_io::read_channels(&pp, &["lever_angle"])?;
-    let angle = pre
-        .scalar("lever_angle")
-        .ok_or_else(|| StageError::content(&pp, "no lever_angle channel"))?;
+    let angle = pre.scalar("lever_angle").ok_or_else(|| StageError::content(&pp, "no lever_angle channel"))?;
     let lever = Signal { values: angle, rate_hz: pre.rate_hz, start_s: pre.start_s };
     let curves = curves_from_table(&Table::read_parquet(&inputs.path(cycles::curves(ctx, &t.name))?)?, &ct, n_points);
     let q = if t.markers.is_some() {
