@@ -8,7 +8,7 @@
 //! with INV(0, 0, θ) the joint torques that hold the current posture against gravity (RNEA with zero
 //! velocity and acceleration: [`crate::dynamics::rnea::gravity_torques`], N·m), and joint torque
 //! τ_i = gain_i · n_i clipped to the joint's limits (the paper's ±25 / ±20 / ±10 N·m or the
-//! envelopes stage's values: [`crate::stages::envelopes::torque_limits`]).
+//! envelopes stage's values: [`crate::kinetics::envelopes::torque_limits`]).
 //!
 //! The paper tunes separate parameters for the driving (push) and the recovery phase; here each
 //! phase has its own oscillator parameters and (k, c, p) per joint, and the oscillator states carry

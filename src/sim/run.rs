@@ -261,10 +261,6 @@ pub fn simulate(
     Ok(SimResult { trajectory: ts, effort, summary })
 }
 
-/// Moved to [`super::chair::sample_seating`]; re-exported here for the callers that still use
-/// this path.
-pub use super::chair::sample_seating;
-
 /// A start posture guess for the IK onto the handles: shoulder elevation 10°, elbow 90°.
 pub fn posture_guess(model: &Model) -> Vec<f64> {
     let mut q = vec![0.0; model.nq()];

@@ -116,7 +116,8 @@ pub(crate) mod tests_support {
     use crate::series::TimeSeries;
     use crate::sim::controller::Controller;
     use crate::sim::plant::Plant;
-    use crate::sim::run::{hand_tuned, sample_seating, simulate};
+    use crate::sim::chair::sample_seating;
+    use crate::sim::run::{hand_tuned, simulate};
 
     /// The hand-tuned controller on the sample seating (lever length `len` m) for `secs` s, at
     /// 100 Hz, with the lever length in the metadata as the optimize stage writes it.

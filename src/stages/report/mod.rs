@@ -189,8 +189,9 @@ impl Stage for ReportStage {
             copy(out, inputs, cycles::stats_csv(ctx), table(ctx, "cycle_stats.csv"))?,
         ];
         let res = residual_table(ctx, inputs)?;
-        out.write_bytes(table(ctx, "marker_residuals.csv"), res.to_csv().as_bytes())?;
-        files.push(table(ctx, "marker_residuals.csv"));
+        let residuals = table(ctx, "marker_residuals.csv");
+        out.write_bytes(residuals.clone(), res.to_csv().as_bytes())?;
+        files.push(residuals);
         if cfg.opensim_exports {
             files.extend(exports(ctx, inputs, out)?);
         }
