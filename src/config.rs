@@ -2,6 +2,16 @@
 //! Unknown keys are rejected; errors name the key and the line. Paths are relative
 //! to the config file's folder.
 //!
+//! Each section's type lives with the code it configures, with every key's unit and default:
+//! `[ingest]` and `[project]` here, `[preprocess]` [`crate::preprocess::PreprocessConfig`],
+//! `[model]` [`crate::anthro::ModelConfig`], `[ik]` [`crate::ik::IkConfig`], `[id]`
+//! [`crate::kinetics::IdConfig`], `[cycles]` [`crate::cycles::CyclesConfig`], `[envelopes]`
+//! [`crate::kinetics::EnvelopesConfig`], `[optimize]` [`crate::optim::OptimizeConfig`],
+//! `[validate]` [`crate::validation::ValidateConfig`], `[tune]` [`crate::optim::TuneConfig`],
+//! `[report]` [`crate::report::ReportConfig`], `[simulate.plant]` the keys of
+//! [`crate::sim::plant::PlantParams`]. Each checks itself (`validate()`, a
+//! [`crate::settings::SettingError`] naming the key); this module adds the file and the line.
+//!
 //! ```toml
 //! [project]
 //! name = "propel sample"

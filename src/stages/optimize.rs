@@ -2,7 +2,7 @@
 //! the chair (the paper's section III.C), by GA and/or CMA-ES ([`crate::optim`]).
 //!
 //! The problem ([`super::problem`], [`crate::optim::setup`]): the subject's model
-//! (derived/<s>/model/model.urdf), the plant of [`super::simulate::subject_plant`] (the subject's
+//! (derived/<s>/model/model.urdf), the plant of [`super::problem::subject_plant`] (the subject's
 //! lever length and mass, `[simulate.plant]`), joint-torque limits by `[envelopes]` (the paper's
 //! ±25/±20/±10 N·m by default, or the measured envelopes), a start posture with both levers at
 //! `start_lever_rad` at rest,

@@ -1,12 +1,19 @@
-//! What the optimize and tune stages share: the config their problem depends on
-//! ([`problem_config`], part of both fingerprints), the subject's joint-torque limits
-//! ([`torque_limits`]: the fixed ones, or read from the declared envelopes summary) and the
-//! subject's set-up ([`subject_setup`]: the model stage's URDF in the subject's chair).
+//! The subject's simulation problem as the stages build it from pipeline.toml: the subject's
+//! chair ([`subject_plant`]: `[simulate.plant]` over the chair of [`crate::sim::chair`], used by
+//! `pipeline simulate`, the optimize and tune stages and the report's playback), the config the
+//! problem depends on ([`problem_config`], part of the optimize and tune fingerprints), the
+//! joint-torque limits ([`torque_limits`]: the fixed ones, or read from the declared envelopes
+//! summary) and the set-up ([`subject_setup`]: the model stage's URDF in the subject's chair).
 
 use super::outputs::{envelopes, model};
 use super::{Inputs, StageCtx, StageError};
+use crate::config::{Config, Subject};
 use crate::kinetics::envelopes::{LimitSource, torque_limits as limits_of};
+use crate::model::Model;
 use crate::optim::setup::Setup;
+use crate::sim::SimError;
+use crate::sim::chair;
+use crate::sim::plant::PlantParams;
 use crate::tables::Table;
 use serde_json::json;
 use std::path::PathBuf;
@@ -43,14 +50,31 @@ pub fn torque_limits(ctx: &StageCtx, inputs: &Inputs, joints: &[&str]) -> Result
 }
 
 /// The subject's set-up: the model stage's URDF (ISB gravity) in the subject's chair
-/// ([`super::simulate::subject_plant`]: `[simulate.plant]` applied), both levers at
+/// ([`subject_plant`]: `[simulate.plant]` applied), both levers at
 /// `[optimize] start_lever_rad`, the hand-tuned set under the torque limits. Returns it with the
 /// limits.
 pub fn subject_setup(ctx: &StageCtx, inputs: &Inputs) -> Result<(Setup, Vec<[f64; 2]>), StageError> {
     let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
-    let plant = super::simulate::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
+    let plant = subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
     let names: Vec<&str> = model.joints().iter().map(|j| j.name.as_str()).collect();
     let limits = torque_limits(ctx, inputs, &names)?;
     let setup = Setup::new(model, plant, ctx.cfg.optimize.start_lever_rad, &limits)?;
     Ok((setup, limits))
+}
+
+/// The plant of `sub` in the chair: [`chair::plant_for_model`] with the
+/// subject's mass and lever length, then pipeline.toml's `[simulate.plant]` keys and the keys of
+/// each `(table, origin)` of `extra` on top ([`PlantParams::with_overrides`]; errors name the
+/// origin).
+pub fn subject_plant(
+    cfg: &Config,
+    sub: &Subject,
+    model: &Model,
+    extra: &[(&toml::Table, String)],
+) -> Result<PlantParams, SimError> {
+    let base = format!("{} [simulate.plant]", cfg.path.display());
+    let overrides: Vec<(&toml::Table, &str)> = std::iter::once((&cfg.simulate.plant, base.as_str()))
+        .chain(extra.iter().map(|(t, origin)| (*t, origin.as_str())))
+        .collect();
+    chair::plant_for_model(model, sub.mass_kg, sub.handle_distance_m)?.with_overrides(&overrides)
 }

@@ -3,7 +3,7 @@
 //! trajectory and metrics written to derived/<ID>/simulate/.
 //!
 //! The model is the subject's model stage output (derived/<ID>/model/model.urdf, ISB gravity). The
-//! plant starts from the chair ([`crate::sim::chair::plant_for_model`]): lever length = the subject's
+//! plant starts from the chair ([`super::problem::subject_plant`], [`crate::sim::chair::plant_for_model`]): lever length = the subject's
 //! `handle_distance_m`, total mass = the subject's `mass_kg` + 15 kg, pivots at the axle height
 //! 0.30 m, x = 0, z = ±(the model's right shoulder centre z + 0.02 m); keys of
 //! pipeline.toml's `[simulate.plant]` override these for every run, and the params file's `[plant]`
@@ -25,13 +25,11 @@
 
 use super::outputs::{model, simulate::*};
 use super::{StageCtx, StageError};
-use crate::config::{Config, Subject};
-use crate::model::Model;
+use crate::config::Config;
 use crate::settings::SettingError;
 use crate::sim::SimError;
-use crate::sim::chair;
 use crate::sim::controller::{Controller, ControllerParams};
-use crate::sim::plant::{Plant, PlantParams};
+use crate::sim::plant::Plant;
 use crate::sim::run::{hand_tuned, posture_guess, simulate};
 use serde::Deserialize;
 use std::path::Path;
@@ -75,7 +73,12 @@ pub fn run_simulation(
         });
     }
     let model = crate::model::urdf::load_isb_model(&urdf)?;
-    let plant_params = subject_plant(cfg, sub, &model, &[(&file.plant, format!("{} [plant]", params_path.display()))])?;
+    let plant_params = super::problem::subject_plant(
+        cfg,
+        sub,
+        &model,
+        &[(&file.plant, format!("{} [plant]", params_path.display()))],
+    )?;
     let mut plant = Plant::new(&model, plant_params.clone())?;
     let (ctrl_params, mut state) = match file.controller {
         ControllerSpec::Preset { preset } if preset == "hand_tuned" => hand_tuned(&mut plant, &model)?,
@@ -125,21 +128,4 @@ pub fn run_simulation(
         1e3 * f("max_grip_error_m"),
         traj.display()
     ))
-}
-
-/// The plant of `sub` in the chair (see the module docs): [`chair::plant_for_model`] with the
-/// subject's mass and lever length, then pipeline.toml's `[simulate.plant]` keys and the keys of
-/// each `(table, origin)` of `extra` on top ([`PlantParams::with_overrides`]; errors name the
-/// origin).
-pub fn subject_plant(
-    cfg: &Config,
-    sub: &Subject,
-    model: &Model,
-    extra: &[(&toml::Table, String)],
-) -> Result<PlantParams, SimError> {
-    let base = format!("{} [simulate.plant]", cfg.path.display());
-    let overrides: Vec<(&toml::Table, &str)> = std::iter::once((&cfg.simulate.plant, base.as_str()))
-        .chain(extra.iter().map(|(t, origin)| (*t, origin.as_str())))
-        .collect();
-    chair::plant_for_model(model, sub.mass_kg, sub.handle_distance_m)?.with_overrides(&overrides)
 }

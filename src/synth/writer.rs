@@ -106,7 +106,7 @@ pub(super) fn optimize_sections(paper: bool) -> String {
         if paper { (1.0, 3.0, 30, 100, "[0.33, 0.38, 0.43]", 20, 2) } else { (0.4, 1.0, 8, 3, "[0.33, 0.43]", 2, 1) };
     format!(
         "\n[optimize]\n\
-         # Controller search (the paper's section III.C; src/stages/optimize.rs, src/optim/): the GA with the\n\
+         # Controller search (the paper's section III.C; src/optim/config.rs, src/optim/): the GA with the\n\
          # paper's population and horizon, CMA-ES with the same number of evaluations for comparison.\n\
          algorithms = [\"ga\", \"cmaes\"]\n\
          seed = 1\n\
@@ -121,11 +121,11 @@ pub(super) fn optimize_sections(paper: bool) -> String {
          population = {pop}\n\
          generations = {gens}\n\n\
          [tune]\n\
-         # Virtual wheelchair fitting (src/stages/tune.rs): re-optimise per lever length (m).\n\
+         # Virtual wheelchair fitting (src/optim/tune.rs): re-optimise per lever length (m).\n\
          lever_length_m = {levers}\n\
          generations = {tune_gens}\n\n\
          [report]\n\
-         # Figures, pages, OpenSim exports and the playback file (src/stages/report/); changing these\n\
+         # Figures, pages, OpenSim exports and the playback file (src/report/config.rs); changing these\n\
          # reruns only the report.\n\
          png_scale = 3                # PNG pixels per SVG pixel (SVG: 1 px = 0.25 mm); 3 = about 300 dpi\n\
          curve_points = 101           # points of the time-normalised cycle curves (0-100 %)\n\
@@ -137,9 +137,9 @@ pub(super) fn optimize_sections(paper: bool) -> String {
 
 pub(super) fn toml_header(seed: u64) -> String {
     format!(
-        "# propel project: the generated sample (pipeline synth --seed {seed}; src/synth.rs).\n\
+        "# propel project: the generated sample (pipeline synth --seed {seed}; src/synth/).\n\
          # Paths are relative to this file. Units are SI (m, s, Hz, kg) unless a key says otherwise.\n\
-         # Every key, its unit and default: src/config.rs.\n\n\
+         # Every key, its unit and default: the section's type (src/config.rs says where each lives).\n\n\
          [project]\nname = \"propel sample\"\nderived_dir = \"derived\"   # stage outputs\nreports_dir = \"reports\"\n\n\
          [ingest]\n\
          axes = \"auto\"              # source axes of marker files: auto (what the file says, else ISB), isb, z_up\n\

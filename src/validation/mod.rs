@@ -114,9 +114,9 @@ impl ValidateConfig {
 pub(crate) mod tests_support {
     use super::LEVER_LENGTH_META;
     use crate::series::TimeSeries;
+    use crate::sim::chair::sample_seating;
     use crate::sim::controller::Controller;
     use crate::sim::plant::Plant;
-    use crate::sim::chair::sample_seating;
     use crate::sim::run::{hand_tuned, simulate};
 
     /// The hand-tuned controller on the sample seating (lever length `len` m) for `secs` s, at

@@ -2,7 +2,7 @@
 //! (`/measured/<trial>`: the preprocessed markers, the model posed by the trial's IK angles, the
 //! levers) and `/simulated` (the optimizer's best motion, replayed).
 //!
-//! Levers: drawn from the subject's chair pivots ([`crate::stages::simulate::subject_plant`], the chair
+//! Levers: drawn from the subject's chair pivots ([`crate::stages::problem::subject_plant`], the chair
 //! the simulations use) to the handle at the lever angle. Measured trials have one measured lever
 //! angle (`lever_angle`, the instrumented side); both levers are drawn at it, as the inverse
 //! dynamics assume a mirror-symmetric push. Trials without a lever angle show no levers.
@@ -38,7 +38,7 @@ fn levers(plant: &Plant, rate_hz: f64, start_s: f64, angles: [Option<&[f64]>; 2]
 pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Vec<u8>, Counts), StageError> {
     let read = |p| -> Result<TimeSeries, StageError> { Ok(crate::parquet_io::read_timeseries(&inputs.path(p)?)?) };
     let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
-    let params = crate::stages::simulate::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
+    let params = crate::stages::problem::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
     let plant = Plant::new(&model, params)?;
     let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
     for t in ctx.subject.marker_trials() {
