@@ -196,7 +196,7 @@ mod tests {
         }
     }
 
-    /// The synthetic sample's construction (src/synth.rs `write_subject`): the load in the lever
+    /// The synthetic sample's construction (src/synth/writer.rs `write_subject`): the load in the lever
     /// frame (force, moment about the grip), the sensor moment m + r × f, world axes from
     /// lx = (sin, cos, 0), ly = (cos, −sin, 0), lz = (0, 0, −1); left = (fx, fy, −fz),
     /// (−mx, −my, mz) of the right's world load.

@@ -31,9 +31,9 @@ pub struct TuneConfig {
     pub lever_length_m: Vec<f64>,
     /// Gear ratios G (wheel rate / lever rate); empty = the plant's.
     pub gear_ratio: Vec<f64>,
-    /// Forward shift of both lever pivots (the axle/handle position), m; empty = [0].
+    /// Forward shift of both lever pivots (the axle/handle position), m; empty = `[0]`.
     pub pivot_dx_m: Vec<f64>,
-    /// Upward shift of both lever pivots, m; empty = [0].
+    /// Upward shift of both lever pivots, m; empty = `[0]`.
     pub pivot_dy_m: Vec<f64>,
     /// An explicit list of settings instead of the grid (`[[tune.settings]]` tables with any of
     /// `lever_length_m`, `gear_ratio`, `pivot_dx_m`, `pivot_dy_m`; a missing key keeps the

@@ -1,7 +1,7 @@
 //! Signal conditioning of a recorded trial, channel by channel: short gaps filled (cubic spline
 //! or linear), longer gaps left NaN, a zero-lag Butterworth low-pass per signal kind (or with the
 //! cutoff chosen by Winter's residual analysis), and resampling to the trial's one time base
-//! ([`condition_channel`]); and the force-to-marker clock offset from the config or a sync event
+//! ([`ChannelConditioner`]); and the force-to-marker clock offset from the config or a sync event
 //! present in both files ([`sync_offset`]). The `preprocess` stage streams a trial's files
 //! through these in chunks (src/stages/preprocess.rs).
 //!

@@ -9,7 +9,7 @@ use crate::model::urdf::UrdfError;
 use crate::settings::SettingError;
 
 /// An error of the simulator ([`super::plant`], [`super::controller`], [`super::matsuoka`],
-/// [`super::run`], [`super::chair`], [`super::job`]).
+/// [`super::run`], [`super::chair`]).
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// A configuration value out of range (e.g. a [`super::plant::PlantParams`] field: key

@@ -5,7 +5,7 @@
 //! * simulated: derived/<s>/optimize/best_motion.parquet, the trajectory of
 //!   [`crate::sim::run::simulate`] (`lever_angle_r/_l` rad, `clutch_torque_r/_l` N·m at the lever,
 //!   `q.<joint>` rad, `tau.<joint>` N·m, ...). The lever length is its metadata key
-//!   [`LEVER_LENGTH_META`] (m), else the subject's `handle_distance_m`.
+//!   [`crate::validation::LEVER_LENGTH_META`] (m), else the subject's `handle_distance_m`.
 //! * measured, per propulsion trial with a lever interface: the cycles stage's
 //!   `<trial>.cycles.parquet` (`push_onset_s`, `recovery_onset_s`, `end_s`) and
 //!   `<trial>.curves.parquet` (`cycle`, `percent`, `lever_angle_rad`), the preprocess output's

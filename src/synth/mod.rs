@@ -16,10 +16,10 @@
 //! # Chair and lever placement (lab = ISB: X forward, Y up, Z right; origin on the floor)
 //!
 //! The simulator's chair ([`crate::sim::chair`]: its constants, the pivot placement and
-//! [`seat_subject`]), so the sample and the simulations share one geometry:
+//! [`seat_subject`](crate::sim::chair::seat_subject)), so the sample and the simulations share one geometry:
 //!
-//! * The lever pivot (the lever module's axle) is at (0, [`AXLE_HEIGHT_M`], ±z) with the
-//!   drive-wheel axle at the same height (wheel radius [`WHEEL_RADIUS_M`] = 0.3 m); the two
+//! * The lever pivot (the lever module's axle) is at (0, [`AXLE_HEIGHT_M`](crate::sim::chair::AXLE_HEIGHT_M), ±z) with the
+//!   drive-wheel axle at the same height (wheel radius [`WHEEL_RADIUS_M`](crate::sim::chair::WHEEL_RADIUS_M) = 0.3 m); the two
 //!   levers swing in the planes z = ±(shoulder half-width + 0.02 m,
 //!   [`crate::sim::chair::LEVER_LATERAL_M`]).
 //! * Lever length (pivot to handle/grip point) = the subject's handle distance d.
@@ -42,8 +42,8 @@
 //! # Hand load (power balance)
 //!
 //! Resistance of a 6° slope at the target wheel speed ω = 2 rad/s:
-//! F_res = (m_user + m_chair) g (sin 6° + C_rr cos 6°), with m_chair = [`CHAIR_MASS_KG`] = 15 kg,
-//! C_rr = [`ROLLING_COEFF`] = 0.01, g = 9.81; wheel-ground speed v = ω r (r = 0.3 m); energy per
+//! F_res = (m_user + m_chair) g (sin 6° + C_rr cos 6°), with m_chair = [`CHAIR_MASS_KG`](crate::sim::chair::CHAIR_MASS_KG) = 15 kg,
+//! C_rr = [`ROLLING_COEFF`](crate::sim::chair::ROLLING_COEFF) = 0.01, g = 9.81; wheel-ground speed v = ω r (r = 0.3 m); energy per
 //! cycle E = F_res v T (T the cycle's period). The two levers share it: each push delivers
 //! E / 2. The tangential handle force (lever sensor +y) during the push is a half-sine
 //! F_t = F_pk sin(π u), u = push phase 0..1, and the handle speed is d θ̇ with the half-cosine

@@ -13,7 +13,7 @@ fn within_text(w: Option<bool>) -> String {
     }
 }
 
-/// The validation table of [`comparison_rows`].
+/// The validation table of [`super::comparison_rows`].
 pub fn validation_table(title: &str, rows: &[Row]) -> Result<Table, ValidationError> {
     let mut t = Table::new(title);
     t.add_text("metric", rows.iter().map(|r| r.metric.clone()).collect())?;

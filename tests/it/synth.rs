@@ -1,4 +1,4 @@
-//! The shipped sample (src/synth.rs): reproducible byte for byte, readable, small, and its
+//! The shipped sample (src/synth/): reproducible byte for byte, readable, small, and its
 //! ground truth matches the paper's cycle figures; the model stage recovers the generating
 //! model's segment lengths from the static trial.
 

@@ -1,7 +1,7 @@
 //! `report`: the subject's figures, tables, pages, OpenSim exports and playback file.
 //!
 //! In reports/<subject>/:
-//! * `figures/*.svg` + `.png` ([`figures`]): `lever_angle` (measured mean ± SD vs simulated, the
+//! * `figures/*.svg` + `.png` (`figures.rs`): `lever_angle` (measured mean ± SD vs simulated, the
 //!   paper's Fig. 5), `joint_<joint>` (both arms, mean ± SD over the normalised cycle, Fig. 3),
 //!   `torque_ranges_shoulder` / `torque_ranges_distal` (per-cycle torque ranges against the paper's
 //!   Table 1), `cycle_time` and `push_share` (per cycle against 0.9 s / 47.4 %), `convergence`
