@@ -65,13 +65,6 @@ fn get(m: &StaticMarkers, name: &str) -> Option<V3> {
     m.get(name).filter(|p| p.iter().all(|c| c.is_finite())).map(|p| V3::from(*p))
 }
 
-fn side_word(side: Side) -> &'static str {
-    match side {
-        Side::Right => "right",
-        Side::Left => "left",
-    }
-}
-
 fn mid(a: Option<V3>, b: Option<V3>) -> Option<V3> {
     Some((a? + b?) * 0.5)
 }
@@ -163,7 +156,7 @@ fn decide_length(
     let mut ok = Vec::new();
     let mut said = Vec::new();
     for (side, v) in per_side {
-        let sx = side_word(side);
+        let sx = side.name();
         match v {
             None => said.push(format!("{sx}: not measurable")),
             Some(l) if l >= LENGTH_PLAUSIBLE.0 * de_leva && l <= LENGTH_PLAUSIBLE.1 * de_leva => {
@@ -269,7 +262,7 @@ pub fn refine(
                 }
                 notes.push(format!(
                     "{} shoulder centre: {px}AC {drop:.4} m down the thorax Y axis ({} x acromion distance): [{:.4}, {:.4}, {:.4}] m in the thorax frame",
-                    side_word(side),
+                    side.name(),
                     params.shoulder_drop_frac,
                     v[0],
                     v[1],
@@ -278,7 +271,7 @@ pub fn refine(
             }
             _ => notes.push(format!(
                 "{} shoulder centre: {}; kept the configured position",
-                side_word(side),
+                side.name(),
                 if ac.is_none() { format!("{px}AC missing") } else { "no thorax frame".to_string() }
             )),
         }

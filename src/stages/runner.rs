@@ -476,3 +476,76 @@ fn upstream_fresh(f: Freshness, upstream: &[&str], done: &[(&'static str, Freshn
         .collect();
     if up.is_empty() { Freshness::Fresh } else { Freshness::Stale(up) }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stage that declares `declared` and reads `read`.
+    struct Reader {
+        declared: PathBuf,
+        read: PathBuf,
+    }
+
+    impl Stage for Reader {
+        fn name(&self) -> &'static str {
+            "reader"
+        }
+        fn version(&self) -> u32 {
+            1
+        }
+        fn upstream(&self) -> &'static [&'static str] {
+            &[]
+        }
+        fn plan(&self, _: &StageCtx) -> Result<Plan, StageError> {
+            Ok(Plan { inputs: vec![self.declared.clone()], config: serde_json::json!({}) })
+        }
+        fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
+            let p = inputs.path(self.read.clone())?;
+            let bytes = std::fs::read(&p).map_err(|e| StageError::io(&p, e))?;
+            out.write_bytes(ctx.dir.join("reader/out.bin"), &bytes)?;
+            Ok("read".into())
+        }
+    }
+
+    /// Reading a file the plan did not declare fails the stage (the fingerprint would not cover
+    /// it) and leaves no output; reading the declared one succeeds and is then fresh.
+    #[test]
+    fn a_stage_reads_only_what_it_declared() {
+        let dir = std::env::temp_dir().join(format!("propel-runner-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        let text =
+            "[[subject]]\nid = \"S1\"\nsex = \"male\"\nheight_m = 1.7\nmass_kg = 60.0\nhandle_distance_m = 0.4\n";
+        let cfg = Config::from_str_at(text, &dir.join("pipeline.toml"), &dir).unwrap();
+        let ctx = StageCtx::new(&cfg, &cfg.subjects[0]);
+        let (a, b) = (dir.join("a.txt"), dir.join("b.txt"));
+        std::fs::write(&a, "a").unwrap();
+        std::fs::write(&b, "b").unwrap();
+        let sneaky = Reader { declared: a.clone(), read: b.clone() };
+        let Action::Failed(e) = run_one(&sneaky, &ctx, false) else { panic!("undeclared read ran") };
+        assert!(e.contains("b.txt") && e.contains("not a declared input"), "{e}");
+        assert!(!ctx.dir.join("reader/out.bin").exists());
+        let honest = Reader { declared: a.clone(), read: a };
+        assert_eq!(run_one(&honest, &ctx, false), Action::Ran("read".into()));
+        assert_eq!(freshness(&honest, &ctx), Freshness::Fresh);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// The group stages join a run that includes everything they read: `group` after
+    /// `envelopes`, `group_report` after `report`; naming one selects its upstream.
+    #[test]
+    fn group_stages_are_selected_with_their_upstream() {
+        let sel = |s: &[&str]| selection(&s.iter().map(|x| x.to_string()).collect::<Vec<_>>());
+        let all = sel(&[]);
+        assert!(all.contains("group") && all.contains("group_report") && all.contains("ingest"));
+        let cycles = sel(&["cycles"]);
+        assert!(cycles.contains("preprocess") && !cycles.contains("group"));
+        let env = sel(&["envelopes"]);
+        assert!(env.contains("group") && !env.contains("group_report") && !env.contains("optimize"));
+        let report = sel(&["report"]);
+        assert!(report.contains("group") && report.contains("group_report") && report.contains("tune"));
+        let named = sel(&["group_report"]);
+        assert!(named.contains("report") && named.contains("group") && named.contains("ingest"));
+    }
+}

@@ -54,8 +54,7 @@ pub(super) fn unique_in_order<T: PartialEq>(items: impl Iterator<Item = T>) -> V
 }
 
 /// The joints of one arm in model order, by base name (without `_r` / `_l`).
-const JOINTS: [&str; 7] =
-    ["shoulder_elv_plane", "shoulder_elv", "shoulder_rot", "elbow_flex", "pro_sup", "wrist_flex", "wrist_dev"];
+const JOINTS: [&str; 7] = crate::anthro::arm_urdf::ARM_JOINTS;
 
 /// Mean and SD (sample, NaN-skipping) per point over the rows of `curves`.
 fn mean_sd_curves(curves: &[Vec<f64>], n: usize) -> (Vec<f64>, Vec<f64>) {
@@ -232,9 +231,9 @@ pub(super) fn joint_angles(
         let cyc = read_table(&cyc_p)?;
         let (t0, t1) = (column(&cyc, &cyc_p, "push_onset_s")?, column(&cyc, &cyc_p, "end_s")?);
         for (j, base) in JOINTS.iter().enumerate() {
-            for (side, sfx) in ["_r", "_l"].iter().enumerate() {
-                let Some(ch) = ts.channel(&format!("q.{base}{sfx}")) else { continue };
-                let crate::series::Samples::Scalar(q) = &ch.samples else { continue };
+            for side in crate::types::Side::BOTH {
+                let Some(q) = ts.scalar(&format!("q.{base}{}", side.suffix())) else { continue };
+                let side = side.index();
                 for (a, b) in t0.iter().zip(&t1) {
                     let c = crate::cycles::stats::normalise_inclusive(q, ts.rate_hz, ts.start_s, *a, *b, n);
                     curves[j][side].push(c.into_iter().map(f64::to_degrees).collect());
