@@ -155,11 +155,6 @@ impl Outputs {
         self.write(parquet, |tmp| Ok(table.write_parquet(tmp)?))
     }
 
-    /// The targets registered so far.
-    pub fn targets(&self) -> impl Iterator<Item = &Path> {
-        self.pending.iter().map(|(_, t)| t.as_path())
-    }
-
     fn discard(self) {
         for (tmp, _) in self.pending {
             std::fs::remove_file(tmp).ok();
