@@ -201,36 +201,48 @@ pub enum Command {
     },
 }
 
+/// A usage or config error (exit code 2).
+#[derive(Debug, thiserror::Error)]
+pub enum UsageError {
+    #[error("--axes {0:?}: expected auto, isb or z_up")]
+    Axes(String),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error("no subject {id:?} in {} (known: {known})", .config.display())]
+    NoSubject { id: String, config: PathBuf, known: String },
+}
+
 /// `--axes`: auto (None), isb, z_up.
-fn parse_axes(s: &str) -> Result<Option<crate::series::AxisMap>, String> {
+fn parse_axes(s: &str) -> Result<Option<crate::series::AxisMap>, UsageError> {
     match s {
         "auto" => Ok(None),
         "isb" => Ok(Some(crate::series::AxisMap::IDENTITY)),
         "z_up" => Ok(crate::series::AxisMap::from_forward_up((0, 1.0), (2, 1.0))),
-        other => Err(format!("--axes {other:?}: expected auto, isb or z_up")),
+        other => Err(UsageError::Axes(other.to_string())),
     }
 }
 
-fn load_config(path: &std::path::Path) -> Result<Config, String> {
-    Config::load(path).map_err(|e| e.to_string())
+fn load_config(path: &std::path::Path) -> Result<Config, UsageError> {
+    Ok(Config::load(path)?)
 }
 
-fn pick_subjects<'a>(cfg: &'a Config, ids: &[String]) -> Result<Vec<&'a crate::config::Subject>, String> {
+fn pick_subjects<'a>(cfg: &'a Config, ids: &[String]) -> Result<Vec<&'a crate::config::Subject>, UsageError> {
     if ids.is_empty() {
         return Ok(cfg.subjects.iter().collect());
     }
     ids.iter()
         .map(|id| {
-            cfg.subject(id).ok_or_else(|| {
-                let known: Vec<&str> = cfg.subjects.iter().map(|s| s.id.as_str()).collect();
-                format!("no subject {id:?} in {} (known: {})", cfg.path.display(), known.join(", "))
+            cfg.subject(id).ok_or_else(|| UsageError::NoSubject {
+                id: id.clone(),
+                config: cfg.path.clone(),
+                known: cfg.subjects.iter().map(|s| s.id.as_str()).collect::<Vec<_>>().join(", "),
             })
         })
         .collect()
 }
 
 /// The value, or None after printing the usage/config error.
-fn usage_ok<T>(r: Result<T, String>) -> Option<T> {
+fn usage_ok<T>(r: Result<T, UsageError>) -> Option<T> {
     r.map_err(|e| eprintln!("error: {e}")).ok()
 }
 
@@ -400,10 +412,7 @@ fn dispatch(cli: Cli) -> i32 {
                 "measure" => crate::bench::bench_measure(&dir, minutes),
                 "sim" => crate::bench::bench_sim(iters.min(100_000)),
                 "ingest" => crate::bench::bench_ingest(&dir, minutes, rate_hz, markers),
-                "dynamics" => {
-                    let text = crate::bench::dynamics::bench_dynamics(&urdf, iters);
-                    if text.starts_with("error:") { Err(text) } else { Ok(text) }
-                }
+                "dynamics" => crate::bench::dynamics::bench_dynamics(&urdf, iters),
                 _ => crate::bench::bench_noop(&cli.config, repeats),
             };
             match r {

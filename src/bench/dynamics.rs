@@ -70,18 +70,10 @@ fn time(iters: usize, mut f: impl FnMut(usize)) -> (f64, f64) {
     (t[t.len() / 2], t[0])
 }
 
-/// Benchmarks the dynamics of the URDF at `urdf` with `iters` calls per repeat; returns the
-/// report (one `RESULT|...` line per operation, after a `#` header line), or a line starting
-/// with `error:` if the model cannot be loaded.
-pub fn bench_dynamics(urdf: &Path, iters: usize) -> String {
-    match run(urdf, iters) {
-        Ok(s) => s,
-        Err(e) => format!("error: {e}\n"),
-    }
-}
-
-fn run(urdf_path: &Path, iters: usize) -> Result<String, String> {
-    let mut model = urdf::load_file(urdf_path).map_err(|e| e.to_string())?;
+/// Benchmarks the dynamics of the URDF at `urdf_path` with `iters` calls per repeat; returns the
+/// report (one `RESULT|...` line per operation, after a `#` header line).
+pub fn bench_dynamics(urdf_path: &Path, iters: usize) -> Result<String, super::BenchError> {
+    let mut model = urdf::load_file(urdf_path)?;
     if model.markers().is_empty() {
         let mut names: Vec<String> = model
             .frames()
@@ -101,7 +93,7 @@ fn run(urdf_path: &Path, iters: usize) -> Result<String, String> {
                 .collect();
         }
         let specs: Vec<MarkerSpec> = names.iter().map(|n| MarkerSpec::new(n, n, [0.0; 3])).collect();
-        model.set_markers(&specs).map_err(|e| e.to_string())?;
+        model.set_markers(&specs)?;
     }
     let label = urdf_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let n = model.nq();
@@ -195,13 +187,14 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("dp.urdf");
         std::fs::write(&p, double_pendulum(1.0, 0.5, 1.0, 0.5)).unwrap();
-        let r = bench_dynamics(&p, 20);
+        let r = bench_dynamics(&p, 20).unwrap();
         for op in ["rnea", "nle", "gravity", "aba", "crba", "fk_q", "fk_q_frames", "marker_pos_and_jac"] {
             assert!(r.contains(&format!("|dp|{op}|")), "{op}: {r}");
         }
         // no "hand" link: the leaf link l2 is the marker
         assert!(r.contains("1 markers"), "{r}");
-        assert!(bench_dynamics(&dir.join("missing.urdf"), 1).starts_with("error: "));
+        let e = bench_dynamics(&dir.join("missing.urdf"), 1).unwrap_err().to_string();
+        assert!(e.contains("missing.urdf"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

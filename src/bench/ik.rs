@@ -1,5 +1,6 @@
 //! `pipeline bench ik`: the anchors' IK workload (../shared/anchors), timed per frame.
 
+use super::{BenchError, io};
 use crate::ik::{IkOptions, IkSolver};
 use crate::model::markers::MarkerSpec;
 use std::path::Path;
@@ -8,31 +9,35 @@ use std::path::Path;
 /// `<tag>_markers.csv`, `<tag>_markers.csv.def` and `<tag>_qtrue.csv` into the anchors' work
 /// folder): LM per frame, warm start, 5 timed passes over all frames; prints the anchors'
 /// RESULT line (median and min ns per frame) with iterations and the RMS joint error.
-pub fn bench_ik(urdf: &Path, csv: &Path) -> Result<String, String> {
-    let mut model = crate::model::urdf::load_file(urdf).map_err(|e| e.to_string())?;
+pub fn bench_ik(urdf: &Path, csv: &Path) -> Result<String, BenchError> {
+    let mut model = crate::model::urdf::load_file(urdf)?;
     let def_path = csv.with_extension("csv.def");
-    let def = std::fs::read_to_string(&def_path).map_err(|e| format!("{}: {e}", def_path.display()))?;
+    let def = std::fs::read_to_string(&def_path).map_err(io(&def_path))?;
     let mut specs = Vec::new();
     for (i, line) in def.lines().enumerate() {
         let f: Vec<&str> = line.split_whitespace().collect();
         if f.is_empty() {
             continue;
         }
-        let num = |k: usize| -> Result<f64, String> {
-            f.get(k)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| format!("{}:{}: expected `name link x y z`", def_path.display(), i + 1))
+        let num = |k: usize| -> Result<f64, BenchError> {
+            f.get(k).and_then(|v| v.parse().ok()).ok_or_else(|| BenchError::Format {
+                path: def_path.clone(),
+                message: format!("line {}: expected `name link x y z`", i + 1),
+            })
         };
         let off = [num(2)?, num(3)?, num(4)?];
         specs.push(MarkerSpec::new(f[0], f.get(1).copied().unwrap_or(""), off));
     }
-    model.set_markers(&specs).map_err(|e| format!("{}: {e}", def_path.display()))?;
+    model.set_markers(&specs)?;
     let rows = read_numeric_csv(csv)?;
     let nm = specs.len();
     let frames: Vec<Vec<[f64; 3]>> =
         rows.iter().map(|r| (0..nm).map(|k| [r[1 + 3 * k], r[2 + 3 * k], r[3 + 3 * k]]).collect()).collect();
     if frames.is_empty() || rows.iter().any(|r| r.len() < 1 + 3 * nm) {
-        return Err(format!("{}: expected time + 3 columns per marker of the .def", csv.display()));
+        return Err(BenchError::Format {
+            path: csv.to_path_buf(),
+            message: "expected time + 3 columns per marker of the .def".into(),
+        });
     }
     let opts = IkOptions::default();
     let mut times = Vec::new();
@@ -47,7 +52,7 @@ pub fn bench_ik(urdf: &Path, csv: &Path) -> Result<String, String> {
         evals = 0;
         let t0 = std::time::Instant::now();
         for (f, targets) in frames.iter().enumerate() {
-            let s = solver.solve_frame(targets).map_err(|e| e.to_string())?;
+            let s = solver.solve_frame(targets)?;
             iters += s.iterations;
             evals += s.fk_evals;
             q_sol[f].copy_from_slice(solver.q());
@@ -89,15 +94,18 @@ pub fn bench_ik(urdf: &Path, csv: &Path) -> Result<String, String> {
 }
 
 /// Rows of a comma-separated numeric file with one header line.
-fn read_numeric_csv(path: &Path) -> Result<Vec<Vec<f64>>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+fn read_numeric_csv(path: &Path) -> Result<Vec<Vec<f64>>, BenchError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         if line.trim().is_empty() {
             continue;
         }
         let r: Result<Vec<f64>, _> = line.split(',').map(|v| v.trim().parse::<f64>()).collect();
-        rows.push(r.map_err(|_| format!("{}:{}: expected numbers", path.display(), i + 1))?);
+        rows.push(r.map_err(|_| BenchError::Format {
+            path: path.to_path_buf(),
+            message: format!("line {}: expected numbers", i + 1),
+        })?);
     }
     Ok(rows)
 }

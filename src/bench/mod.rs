@@ -15,11 +15,55 @@
 pub mod dynamics;
 pub mod ik;
 
+/// Why a benchmark could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// A `pipeline` child process that failed (its stderr and stdout).
+    #[error("child failed: {output}")]
+    Child { output: String },
+    /// An input file of a benchmark without what it needs.
+    #[error("{}: {message}", path.display())]
+    Format { path: PathBuf, message: String },
+    /// A benchmark option out of its range.
+    #[error("{0}")]
+    Usage(String),
+    #[error("{}: {source}", path.display())]
+    C3d { path: PathBuf, source: C3dWriteError },
+    #[error(transparent)]
+    Read(#[from] crate::readers::ReadError),
+    #[error(transparent)]
+    Parquet(#[from] crate::parquet_io::ParquetIoError),
+    #[error(transparent)]
+    Urdf(#[from] crate::model::urdf::UrdfError),
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Synth(#[from] crate::synth::SynthError),
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
+    #[error(transparent)]
+    Optim(#[from] crate::optim::OptimError),
+    #[error(transparent)]
+    Ik(#[from] crate::ik::IkError),
+    #[error(transparent)]
+    Kinetics(#[from] crate::kinetics::KineticsError),
+    #[error(transparent)]
+    Dynamics(#[from] crate::dynamics::DynamicsError),
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> BenchError + '_ {
+    move |source| BenchError::Io { path: path.to_path_buf(), source }
+}
+
 use crate::readers::c3d::{C3dWriteError, C3dWriteSpec, C3dWriter};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
@@ -30,12 +74,12 @@ pub fn peak_rss_kb() -> Option<u64> {
 }
 
 /// Writes a long synthetic marker trial as C3D, streaming frame by frame.
-pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, seed: u64) -> Result<usize, String> {
+pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, seed: u64) -> Result<usize, BenchError> {
     let n = (minutes * 60.0 * rate).round() as usize;
     let labels: Vec<String> = (0..markers).map(|i| format!("M{i:02}")).collect();
     let spec = C3dWriteSpec::new(labels, rate, n);
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let c3d_err = |e: C3dWriteError| format!("{}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(io(path))?;
+    let c3d_err = |source: C3dWriteError| BenchError::C3d { path: path.to_path_buf(), source };
     let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec).map_err(c3d_err)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut gap_left = vec![0usize; markers];
@@ -62,32 +106,33 @@ pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, se
         w.write_frame(&frame, &[]).map_err(c3d_err)?;
     }
     let mut out = w.finish().map_err(c3d_err)?;
-    out.flush().map_err(|e| e.to_string())?;
+    out.flush().map_err(io(path))?;
     Ok(n)
 }
 
-fn run_child(config: &Path, extra: &[&str]) -> Result<(f64, Option<u64>, String), String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+fn run_child(config: &Path, extra: &[&str]) -> Result<(f64, Option<u64>, String), BenchError> {
+    let exe = std::env::current_exe().map_err(io(Path::new("the current executable")))?;
     let t = Instant::now();
+    let exe_name = exe.clone();
     let o = Command::new(exe)
         .arg("--config")
         .arg(config)
         .args(extra)
         .env("PROPEL_REPORT_PEAK_RSS", "1")
         .output()
-        .map_err(|e| e.to_string())?;
+        .map_err(io(&exe_name))?;
     let wall = t.elapsed().as_secs_f64();
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     if !o.status.success() {
-        return Err(format!("child failed: {err}{}", String::from_utf8_lossy(&o.stdout)));
+        return Err(BenchError::Child { output: format!("{err}{}", String::from_utf8_lossy(&o.stdout)) });
     }
     let rss = err.lines().find_map(|l| l.strip_prefix("peak_rss_kb=")).and_then(|v| v.trim().parse().ok());
     Ok((wall, rss, err))
 }
 
 /// `bench ingest`.
-pub fn bench_ingest(dir: &Path, minutes: f64, rate: f64, markers: usize) -> Result<String, String> {
-    std::fs::create_dir_all(dir.join("raw")).map_err(|e| e.to_string())?;
+pub fn bench_ingest(dir: &Path, minutes: f64, rate: f64, markers: usize) -> Result<String, BenchError> {
+    std::fs::create_dir_all(dir.join("raw")).map_err(io(dir))?;
     let c3d = dir.join("raw/long.c3d");
     let t = Instant::now();
     let n = write_long_trial(&c3d, minutes, rate, markers, 1)?;
@@ -97,7 +142,7 @@ pub fn bench_ingest(dir: &Path, minutes: f64, rate: f64, markers: usize) -> Resu
     let toml = "[project]\nname = \"bench\"\n\n[preprocess]\nmax_gap_s = 0.1\nmarker_cutoff_hz = 6.0\n\n\
         [[subject]]\nid = \"B01\"\nsex = \"male\"\nheight_m = 1.71\nmass_kg = 57.6\nhandle_distance_m = 0.375\n\n\
         \x20 [[subject.trial]]\n  name = \"long\"\n  kind = \"propulsion\"\n  interface = \"lever\"\n  markers = \"raw/long.c3d\"\n";
-    std::fs::write(&cfg, toml).map_err(|e| e.to_string())?;
+    std::fs::write(&cfg, toml).map_err(io(&cfg))?;
     let _ = std::fs::remove_dir_all(dir.join("derived"));
     let (ingest_s, ingest_rss, _) = run_child(&cfg, &["run", "--quiet", "--stage", "ingest"])?;
     let (pre_s, pre_rss, _) = run_child(&cfg, &["run", "--quiet", "--stage", "preprocess"])?;
@@ -118,13 +163,13 @@ pub fn bench_ingest(dir: &Path, minutes: f64, rate: f64, markers: usize) -> Resu
 }
 
 /// `bench measure`.
-pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, String> {
+pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, BenchError> {
     let dir = &dir.join("measure");
     let _ = std::fs::remove_dir_all(dir);
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
     let opts = crate::synth::SampleOptions { subjects: 1, duration_s: 60.0, ..crate::synth::SampleOptions::shipped() };
     let t = Instant::now();
-    crate::synth::write_sample(dir, &opts).map_err(|e| e.to_string())?;
+    crate::synth::write_sample(dir, &opts)?;
     let repeats = minutes.ceil().max(1.0) as usize;
     let raw = dir.join("raw").join("S01");
     if repeats > 1 {
@@ -133,8 +178,7 @@ pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, String> {
     let gen_s = t.elapsed().as_secs_f64();
     let cfg = dir.join("pipeline.toml");
     run_child(&cfg, &["run", "--quiet", "--stage", "model"])?;
-    let frames = crate::parquet_io::row_count(&dir.join("derived/S01/preprocess/propulsion.parquet"))
-        .map_err(|e| e.to_string())?;
+    let frames = crate::parquet_io::row_count(&dir.join("derived/S01/preprocess/propulsion.parquet"))?;
     let (ik_s, ik_rss, _) = run_child(&cfg, &["run", "--quiet", "--stage", "ik"])?;
     let (id_s, id_rss, _) = run_child(&cfg, &["run", "--quiet", "--stage", "id"])?;
     let mb = |kb: Option<u64>| kb.map_or("?".to_string(), |k| format!("{:.0} MB", k as f64 / 1024.0));
@@ -157,13 +201,12 @@ pub fn bench_measure(dir: &Path, minutes: f64) -> Result<String, String> {
 /// In-process compute time per frame of the IK (all frames, warm start) and of the inverse
 /// dynamics (derivatives, hand loads, RNEA) on the bench subject, without file I/O: median of
 /// 5 passes, as RESULT lines (`ik_stage_per_frame`, `id_stage_per_frame`, ns).
-fn compute_per_frame(dir: &Path) -> Result<String, String> {
-    let cfg = crate::config::Config::load(&dir.join("pipeline.toml")).map_err(|e| e.to_string())?;
+fn compute_per_frame(dir: &Path) -> Result<String, BenchError> {
+    let cfg = crate::config::Config::load(&dir.join("pipeline.toml"))?;
     let d = dir.join("derived/S01");
-    let model = crate::model::urdf::load_isb_model(&d.join("model/model.urdf")).map_err(|e| e.to_string())?;
-    let pre =
-        crate::parquet_io::read_timeseries(&d.join("preprocess/propulsion.parquet")).map_err(|e| e.to_string())?;
-    let ik = crate::parquet_io::read_timeseries(&d.join("ik/propulsion.parquet")).map_err(|e| e.to_string())?;
+    let model = crate::model::urdf::load_isb_model(&d.join("model/model.urdf"))?;
+    let pre = crate::parquet_io::read_timeseries(&d.join("preprocess/propulsion.parquet"))?;
+    let ik = crate::parquet_io::read_timeseries(&d.join("ik/propulsion.parquet"))?;
     let map = crate::ik::trial::map_markers(&model, &pre, &cfg.ik.marker_labels);
     let n = pre.len as f64;
     let median = |mut v: Vec<f64>| {
@@ -176,7 +219,7 @@ fn compute_per_frame(dir: &Path) -> Result<String, String> {
         let mut solver = crate::ik::IkSolver::new(&model, cfg.ik.options());
         let mut totals = crate::ik::trial::IkTotals::default();
         let t = Instant::now();
-        crate::ik::trial::solve_series(&mut solver, &pre, &map, &mut totals).map_err(|e| e.to_string())?;
+        crate::ik::trial::solve_series(&mut solver, &pre, &map, &mut totals)?;
         t_ik.push(t.elapsed().as_nanos() as f64 / n);
         let t = Instant::now();
         crate::kinetics::inverse_dynamics::inverse_dynamics(
@@ -185,8 +228,7 @@ fn compute_per_frame(dir: &Path) -> Result<String, String> {
             Some(&pre),
             Some(crate::types::Side::Right),
             &cfg.id,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         t_id.push(t.elapsed().as_nanos() as f64 / n);
     }
     let (ik_med, ik_min) = median(t_ik);
@@ -202,10 +244,12 @@ fn compute_per_frame(dir: &Path) -> Result<String, String> {
 
 /// Replaces raw/S01/propulsion.c3d and propulsion_lever.csv by `repeats` copies end to end
 /// (C3D streamed frame by frame; the lever times shifted by the trial's length).
-fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
+fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), BenchError> {
     let c3d = raw.join("propulsion.c3d");
-    let rec = crate::readers::read_path(&c3d, &crate::readers::ReadOptions::default()).map_err(|e| e.to_string())?;
-    let ts = rec.stream("markers").ok_or("no markers stream")?;
+    let rec = crate::readers::read_path(&c3d, &crate::readers::ReadOptions::default())?;
+    let ts = rec
+        .stream("markers")
+        .ok_or_else(|| BenchError::Format { path: c3d.clone(), message: "no markers stream".into() })?;
     let labels: Vec<String> = ts.channels.iter().map(|c| c.name.clone()).collect();
     let pts: Vec<&Vec<[f64; 3]>> = ts
         .channels
@@ -221,8 +265,8 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
         .iter()
         .map(|e| crate::readers::c3d::C3dEvent { context: None, label: e.name.clone(), time_s: e.time_s })
         .collect();
-    let file = std::fs::File::create(&c3d).map_err(|e| format!("{}: {e}", c3d.display()))?;
-    let c3d_err = |e: C3dWriteError| format!("{}: {e}", c3d.display());
+    let file = std::fs::File::create(&c3d).map_err(io(&c3d))?;
+    let c3d_err = |source: C3dWriteError| BenchError::C3d { path: c3d.clone(), source };
     let mut w = C3dWriter::new(std::io::BufWriter::with_capacity(1 << 20, file), &spec).map_err(c3d_err)?;
     let mut frame = vec![[0.0; 3]; pts.len()];
     for _ in 0..repeats {
@@ -233,10 +277,10 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
             w.write_frame(&frame, &[]).map_err(c3d_err)?;
         }
     }
-    w.finish().map_err(c3d_err)?.flush().map_err(|e| e.to_string())?;
+    w.finish().map_err(c3d_err)?.flush().map_err(io(&c3d))?;
     let csv = raw.join("propulsion_lever.csv");
-    let bytes = std::fs::read(&csv).map_err(|e| format!("{}: {e}", csv.display()))?;
-    let one = crate::readers::lever_force::parse(&bytes, &csv.display().to_string()).map_err(|e| e.to_string())?;
+    let bytes = std::fs::read(&csv).map_err(io(&csv))?;
+    let one = crate::readers::lever_force::parse(&bytes, &csv.display().to_string())?;
     let period = one.time.len() as f64 * (one.time.get(1).copied().unwrap_or(0.01) - one.time[0]);
     let mut long = one.clone();
     for r in 1..repeats {
@@ -250,27 +294,27 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), String> {
         }
     }
     let mut buf = Vec::new();
-    crate::readers::lever_force::write_csv(&long, &mut buf).map_err(|e| e.to_string())?;
-    std::fs::write(&csv, buf).map_err(|e| format!("{}: {e}", csv.display()))
+    crate::readers::lever_force::write_csv(&long, &mut buf).map_err(io(&csv))?;
+    std::fs::write(&csv, buf).map_err(io(&csv))
 }
 
 /// `bench sim`: one full 1 ms step (14 Matsuoka oscillators with the feedback (8) incl. the
 /// gravity torques, then the plant: 14-DOF ABA with the grip wrenches, 2 levers, clutches and
 /// ratchet) on the sample's seating with the hand-tuned controller, timed over `steps` steps of
 /// simulation, 7 repeats from the same start: RESULT line `sim_step` (ns, median and min).
-pub fn bench_sim(steps: usize) -> Result<String, String> {
+pub fn bench_sim(steps: usize) -> Result<String, BenchError> {
     use crate::sim::{controller, plant, run};
-    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
-    let mut pl = plant::Plant::new(&model, params).map_err(|e| e.to_string())?;
-    let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
+    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375)?;
+    let mut pl = plant::Plant::new(&model, params)?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
     let mut times = Vec::new();
     let mut sink = 0.0;
     for _ in 0..7 {
-        let mut ctrl = controller::Controller::new(&model, cp.clone()).map_err(|e| e.to_string())?;
+        let mut ctrl = controller::Controller::new(&model, cp.clone())?;
         let mut st = start.clone();
         let t = Instant::now();
         // The simulation loop itself (no observer): `steps` plant steps, one more control step.
-        run::run_steps(&mut pl, &mut ctrl, &mut st, steps.max(1), &mut ()).map_err(|e| e.to_string())?;
+        run::run_steps(&mut pl, &mut ctrl, &mut st, steps.max(1), &mut ())?;
         times.push(t.elapsed().as_nanos() as f64 / steps.max(1) as f64);
         sink += st.distance;
     }
@@ -287,7 +331,7 @@ pub fn bench_sim(steps: usize) -> Result<String, String> {
 }
 
 /// `bench noop`: median wall time of `pipeline run` with nothing to do.
-pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, String> {
+pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, BenchError> {
     run_child(config, &["run", "--quiet"])?;
     let mut times = Vec::new();
     for _ in 0..repeats.max(1) {
@@ -310,18 +354,18 @@ pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, String> {
 /// hand-tuned set, seed 1. Fitness in parallel on rayon's pool (set
 /// RAYON_NUM_THREADS to choose the cores). Prints wall time, evaluations, the criterion before
 /// and after, and a RESULT line (`optimize_paper`, s).
-pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal: bool) -> Result<String, String> {
+pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal: bool) -> Result<String, BenchError> {
     use crate::optim::{Algorithm, Search, genome, problem};
     use crate::sim::{plant, run};
     let alg = match algorithm {
         "ga" => Algorithm::Ga,
         "cmaes" => Algorithm::Cmaes,
-        other => return Err(format!("--algorithm {other:?}: expected ga or cmaes")),
+        other => return Err(BenchError::Usage(format!("--algorithm {other:?}: expected ga or cmaes"))),
     };
-    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375).map_err(|e| e.to_string())?;
-    let mut pl = plant::Plant::new(&model, params.clone()).map_err(|e| e.to_string())?;
-    let (cp, start) = run::hand_tuned(&mut pl, &model).map_err(|e| e.to_string())?;
-    let g = genome::Genome::new(&model, &genome::GeneConfig::default()).map_err(|e| e.to_string())?;
+    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375)?;
+    let mut pl = plant::Plant::new(&model, params.clone())?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
+    let g = genome::Genome::new(&model, &genome::GeneConfig::default())?;
     let seed_point = g.encode(&cp);
     let problem = problem::Problem {
         model: &model,
@@ -340,7 +384,7 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
     }
     let search = Search::new(alg, 1, ga, cm, init);
     let t = Instant::now();
-    let out = crate::optim::setup::run_search(&problem, search, |_| Ok::<(), String>(()))?;
+    let out = crate::optim::setup::run_search(&problem, search, |_| Ok::<(), BenchError>(()))?;
     let wall = t.elapsed().as_secs_f64();
     let h = &out.search.history;
     let milestones: Vec<String> = (0..=10)

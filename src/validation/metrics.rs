@@ -323,7 +323,8 @@ pub struct Row {
     pub within: Option<bool>,
 }
 
-fn row(metric: impl Into<String>, unit: &'static str, m: (f64, f64), s: (f64, f64)) -> Row {
+/// A comparison row of measured and simulated (mean, SD); the difference is simulated − measured.
+pub(crate) fn row(metric: impl Into<String>, unit: &'static str, m: (f64, f64), s: (f64, f64)) -> Row {
     Row {
         metric: metric.into(),
         unit,

@@ -251,19 +251,7 @@ pub fn curves_from_table(t: &Table, ct: &Table, n_points: usize) -> Option<Vec<V
 mod tests {
     use super::*;
     use crate::validation::ValidateConfig;
-
-    fn row(metric: &str, unit: &'static str, m: (f64, f64), s: (f64, f64)) -> Row {
-        Row {
-            metric: metric.into(),
-            unit,
-            measured: m.0,
-            measured_sd: m.1,
-            simulated: s.0,
-            simulated_sd: s.1,
-            difference: s.0 - m.0,
-            within: None,
-        }
-    }
+    use crate::validation::metrics::row;
 
     #[test]
     fn config_keys_and_group_table() {
