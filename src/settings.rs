@@ -16,11 +16,6 @@ impl SettingError {
     pub fn new(key: impl Into<String>, message: impl Into<String>) -> SettingError {
         SettingError { key: key.into(), message: message.into() }
     }
-
-    /// The same error under a parent section: `prefix.key`.
-    pub fn within(self, prefix: &str) -> SettingError {
-        SettingError { key: format!("{prefix}.{}", self.key), message: self.message }
-    }
 }
 
 /// `Ok` when `v` is finite and within `lo..=hi`, else an error naming `key`, the value and the
@@ -44,6 +39,5 @@ mod tests {
         let e = check_range("a.b", 3.0, 0.0, 2.0, "s").unwrap_err();
         assert_eq!(e.to_string(), "a.b: 3 must be within 0..2 s");
         assert!(check_range("a.b", f64::NAN, 0.0, 2.0, "").is_err());
-        assert_eq!(SettingError::new("pop", "too small").within("optimize.ga").key, "optimize.ga.pop");
     }
 }
