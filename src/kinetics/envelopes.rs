@@ -200,32 +200,37 @@ pub struct TorqueLimit {
     pub joint: String,
     pub min_nm: f64,
     pub max_nm: f64,
-    /// "fixed" or "envelopes".
+    /// "fixed", "envelopes", or "fixed (no envelopes)": `limits = "envelopes"` for a subject
+    /// whose envelopes are empty (no trial with joint torques, e.g. SmartWheel-only recordings).
     pub source: &'static str,
 }
 
 /// Torque limits (N·m) for `joints` by the section's `limits`: fixed per joint group, or from
 /// `envelope` (a table with `joint, mean_tau_min_nm, sd_tau_min_nm, mean_tau_max_nm,
 /// sd_tau_max_nm`: a subject's summary.parquet or the group's table1.parquet), widened by
-/// `envelope_sd_factor` SDs (a NaN SD counts as 0). Errors name the joint that has no limit.
+/// `envelope_sd_factor` SDs (a NaN SD counts as 0). An envelope table without rows (a subject with
+/// no joint torques) gives the fixed limits, marked "fixed (no envelopes)". Errors name the joint
+/// that has no limit.
 pub fn torque_limits(
     cfg: &EnvelopesConfig,
     joints: &[&str],
     envelope: Option<&Table>,
 ) -> Result<Vec<TorqueLimit>, KineticsError> {
+    let fixed = |j: &str, source: &'static str| {
+        let f = &cfg.fixed_limits_nm;
+        let v = match paper::joint_group(j) {
+            Some("shoulder") => f.shoulder,
+            Some("elbow") => f.elbow,
+            Some("wrist") => f.wrist,
+            _ => return Err(KineticsError::NoJointGroup(j.to_string())),
+        };
+        Ok(TorqueLimit { joint: j.to_string(), min_nm: -v, max_nm: v, source })
+    };
     joints
         .iter()
         .map(|&j| match cfg.limits {
-            LimitSource::Fixed => {
-                let f = &cfg.fixed_limits_nm;
-                let v = match paper::joint_group(j) {
-                    Some("shoulder") => f.shoulder,
-                    Some("elbow") => f.elbow,
-                    Some("wrist") => f.wrist,
-                    _ => return Err(KineticsError::NoJointGroup(j.to_string())),
-                };
-                Ok(TorqueLimit { joint: j.to_string(), min_nm: -v, max_nm: v, source: "fixed" })
-            }
+            LimitSource::Fixed => fixed(j, "fixed"),
+            LimitSource::Envelopes if envelope.is_some_and(|t| t.n_rows() == 0) => fixed(j, "fixed (no envelopes)"),
             LimitSource::Envelopes => {
                 let t = envelope.ok_or(KineticsError::NoEnvelope)?;
                 let names = t.texts("joint").ok_or(KineticsError::NoColumn("joint"))?;
@@ -405,6 +410,11 @@ mod tests {
         assert!((l[0].min_nm + 15.8).abs() < 1e-12 && l[0].max_nm == 11.0);
         assert!(torque_limits(&cfg, &["wrist_dev_r"], Some(&t)).is_err());
         assert!(torque_limits(&cfg, &["elbow_flex_r"], None).is_err());
+        // A subject without torques has an empty summary: the paper's limits, marked as such.
+        let empty = summary_table("s", &[]).unwrap();
+        let l = torque_limits(&cfg, &["elbow_flex_r", "wrist_dev_l"], Some(&empty)).unwrap();
+        assert_eq!((l[0].min_nm, l[0].max_nm, l[1].max_nm), (-20.0, 20.0, 10.0));
+        assert!(l.iter().all(|x| x.source == "fixed (no envelopes)"));
         assert!(EnvelopesConfig { envelope_sd_factor: -1.0, ..Default::default() }.validate().is_err());
     }
 

@@ -611,6 +611,27 @@ impl Model {
         self.total_mass() + self.fixed_mass
     }
 
+    /// The same model moved rigidly by `d` (m, world axes): the root joints, the world-fixed frames
+    /// and their markers shift by `d`; everything relative to a moving joint is unchanged.
+    pub fn translated(&self, d: Vector3<f64>) -> Result<Model, ModelError> {
+        let shift = Placement::from_translation(d);
+        let mut joints = self.joints.clone();
+        for j in joints.iter_mut().filter(|j| j.parent.is_none()) {
+            j.placement = shift.compose(&j.placement);
+        }
+        let mut frames = self.frames.clone();
+        for f in frames.iter_mut().filter(|f| f.parent.is_none()) {
+            f.placement = shift.compose(&f.placement);
+        }
+        let mut m = Model::new(&self.name, joints, frames, self.fixed_mass)?;
+        m.gravity = self.gravity;
+        m.markers = self.markers.clone();
+        for mk in m.markers.iter_mut().filter(|mk| mk.joint.is_none()) {
+            mk.point += d;
+        }
+        Ok(m)
+    }
+
     /// Attaches markers: each is resolved against the link frames (its point is expressed in
     /// the frame's parent joint frame). Errors name the marker (and its line when known).
     pub fn set_markers(&mut self, specs: &[markers::MarkerSpec]) -> Result<(), ModelError> {

@@ -86,6 +86,31 @@ pub fn plant_for_model(model: &Model, subject_mass_kg: f64, handle_distance_m: f
     Ok(plant)
 }
 
+/// The arm model `model` moved (translated, not rotated) so that its right shoulder centre sits
+/// where [`seat_subject`] puts it: one straight arm (upper arm + forearm + hand, measured on the
+/// model at q = 0 between the shoulder, elbow and wrist joint centres and the grip frame) above
+/// the axle height and forearm + hand behind the lever pivot (x = 0). For models whose thorax is
+/// not placed in this chair (no static trial in a lever chair: de Leva scaling, a handrim lab, a
+/// model in the thorax frame). Returns the model and the translation (m).
+pub fn seat_model(model: &Model) -> Result<(Model, [f64; 3]), SimError> {
+    let mut data = crate::dynamics::Data::new(model);
+    crate::dynamics::kinematics::frames_forward_kinematics(model, &mut data, &vec![0.0; model.nq()])
+        .map_err(|source| SimError::Dynamics { during: "chair: seating", source })?;
+    let joint = |name: &'static str| {
+        model.joint_index(name).map(|i| data.o_mi[i].translation).ok_or(SimError::MissingJoint { joint: name })
+    };
+    let (sh, el, wr) = (joint("shoulder_elv_plane_r")?, joint("elbow_flex_r")?, joint("wrist_flex_r")?);
+    let grip = model
+        .frame_index("grip_r")
+        .map(|f| data.o_mf[f].translation)
+        .ok_or_else(|| SimError::MissingFrame { frame: "grip_r".into() })?;
+    let (lu, lf, lh) = ((el - sh).norm(), (wr - el).norm(), (grip - wr).norm());
+    let target = nalgebra::Vector3::new(-(lf + lh), AXLE_HEIGHT_M + lu + lf + lh, sh.z);
+    let d = target - sh;
+    let seated = model.translated(d).map_err(|source| SimError::Model { during: "chair: seating", source })?;
+    Ok((seated, [d.x, d.y, d.z]))
+}
+
 /// Seats a subject in the chair (the paper's procedure, module docs): sets `thorax_position_m` so
 /// that the right shoulder centre is one straight arm (upper arm + forearm + hand) above the axle
 /// height and L_forearm + L_hand behind the lever pivot (x = 0), m.
@@ -111,6 +136,32 @@ pub fn sample_seating(height_m: f64, mass_kg: f64, lever_length_m: f64) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A model moved away from the chair (as a model without a static trial stands) is seated back
+    /// where the parameter rule [`seat_subject`] seats it: the shoulder, the markers and every
+    /// joint land where the seated model has them, whatever the shift was.
+    #[test]
+    fn seat_model_puts_a_displaced_model_where_seat_subject_does() {
+        let (seated, _) = sample_seating(1.713, 54.9, 0.38).unwrap();
+        let away = seated.translated(nalgebra::Vector3::new(0.31, -0.97, 0.0)).unwrap();
+        let (back, d) = seat_model(&away).unwrap();
+        assert!((d[0] + 0.31).abs() < 1e-6 && (d[1] - 0.97).abs() < 1e-6 && d[2].abs() < 1e-9, "{d:?}");
+        let q: Vec<f64> = (0..seated.nq()).map(|i| 0.1 * i as f64 - 0.5).collect();
+        let place = |m: &Model| {
+            let mut data = crate::dynamics::Data::new(m);
+            crate::dynamics::kinematics::frames_forward_kinematics(m, &mut data, &q).unwrap();
+            let mut v: Vec<nalgebra::Vector3<f64>> = data.o_mf.iter().map(|p| p.translation).collect();
+            v.extend(data.o_mi.iter().map(|p| p.translation));
+            v
+        };
+        for (a, b) in place(&seated).iter().zip(place(&back)) {
+            assert!((a - b).norm() < 1e-9, "{a} vs {b}");
+        }
+        let ma: Vec<_> = seated.markers().iter().map(|m| m.point).collect();
+        let mb: Vec<_> = back.markers().iter().map(|m| m.point).collect();
+        assert!(ma.iter().zip(&mb).all(|(a, b)| (a - b).norm() < 1e-9));
+        assert_eq!(back.gravity(), seated.gravity());
+    }
 
     /// The chair's plant of a loaded model equals the one from its arm parameters (same pivots,
     /// levers and mass), and the rod rule is m L² / 3 about the pivot with the centre at L / 2.

@@ -22,6 +22,9 @@ pub enum SimError {
     /// The model file cannot be loaded.
     #[error(transparent)]
     Urdf(#[from] UrdfError),
+    /// The model cannot be rebuilt (`during`: what was being done).
+    #[error("{during}: {source}")]
+    Model { during: &'static str, source: crate::model::ModelError },
     /// A dynamics algorithm refused its arguments (`during`: what was being computed).
     #[error("{during}: {source}")]
     Dynamics { during: &'static str, source: DynamicsError },

@@ -138,7 +138,7 @@ impl Stage for OptimizeStage {
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let cfg = &ctx.cfg.optimize;
         let urdf = inputs.path(model::urdf(ctx))?;
-        let (setup, _) = subject_setup(ctx, inputs)?;
+        let (setup, limits, seating) = subject_setup(ctx, inputs)?;
         let genome = Genome::new(&setup.model, &cfg.genes)?;
         let problem = setup.problem(genome.clone(), cfg);
         let key = checkpoint_key(&problem_config(ctx), &urdf)?;
@@ -231,19 +231,24 @@ impl Stage for OptimizeStage {
                 "work_abs_j": r.effort.work_abs_j,
                 "energy_per_distance_j_per_m": r.effort.energy_per_distance(),
             },
+            "seating": seating.as_deref().unwrap_or("the model as it stands (its thorax placed in this chair)"),
+            "torque_limits": limits.iter().map(|l| json!({"joint": l.joint, "min_nm": l.min_nm, "max_nm": l.max_nm, "source": l.source})).collect::<Vec<_>>(),
             "paper": {"lever_range_deg": crate::paper::SIM_LEVER_RANGE_DEG, "cycle_time_s": crate::paper::SIM_CYCLE_TIME_S},
         });
         out.write_json(self::summary(ctx), &summary)?;
+        let sources: std::collections::BTreeSet<&str> = limits.iter().map(|l| l.source).collect();
+        let sources: Vec<&str> = sources.into_iter().collect();
         Ok(format!(
-            "{}: I = {:.1} (initial {:.1}) after {} evaluations; replay {:.0}..{:.0} deg, cycle {:.2} s",
+            "{}: I = {:.1} (initial {:.1}) after {} evaluations; replay {:.0}..{:.0} deg, cycle {:.2} s; torque limits {}",
             top.search.algorithm.name(),
             top.search.best_f,
             top.search.history.first().map_or(f64::NAN, |r| r.best),
             top.search.evaluations(),
             lo.to_degrees(),
             hi.to_degrees(),
-            ct
-        ))
+            ct,
+            sources.join(", ")
+        ) + &seating.map(|s| format!("; {s}")).unwrap_or_default())
     }
 }
 

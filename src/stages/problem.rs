@@ -8,7 +8,7 @@
 use super::outputs::{envelopes, model};
 use super::{Inputs, StageCtx, StageError};
 use crate::config::{Config, Subject};
-use crate::kinetics::envelopes::{LimitSource, torque_limits as limits_of};
+use crate::kinetics::envelopes::{LimitSource, TorqueLimit, torque_limits as limits_of};
 use crate::model::Model;
 use crate::optim::setup::Setup;
 use crate::sim::SimError;
@@ -39,27 +39,51 @@ pub fn problem_inputs(ctx: &StageCtx) -> Vec<PathBuf> {
     inputs
 }
 
-/// The subject's joint-torque limits ([min, max] N·m per joint of `joints`) by `[envelopes]`:
-/// fixed per joint group, or from the subject's envelopes summary (a declared input then).
-pub fn torque_limits(ctx: &StageCtx, inputs: &Inputs, joints: &[&str]) -> Result<Vec<[f64; 2]>, StageError> {
+/// The subject's joint-torque limits (per joint of `joints`, with their source) by `[envelopes]`:
+/// fixed per joint group, or from the subject's envelopes summary (a declared input then; an
+/// empty summary gives the fixed limits, marked as such).
+pub fn torque_limits(ctx: &StageCtx, inputs: &Inputs, joints: &[&str]) -> Result<Vec<TorqueLimit>, StageError> {
     let table = match ctx.cfg.envelopes.limits {
         LimitSource::Fixed => None,
         LimitSource::Envelopes => Some(Table::read_parquet(&inputs.path(envelopes::summary(ctx))?)?),
     };
-    Ok(limits_of(&ctx.cfg.envelopes, joints, table.as_ref())?.iter().map(|l| [l.min_nm, l.max_nm]).collect())
+    Ok(limits_of(&ctx.cfg.envelopes, joints, table.as_ref())?)
 }
 
 /// The subject's set-up: the model stage's URDF (ISB gravity) in the subject's chair
 /// ([`subject_plant`]: `[simulate.plant]` applied), both levers at
-/// `[optimize] start_lever_rad`, the hand-tuned set under the torque limits. Returns it with the
-/// limits.
-pub fn subject_setup(ctx: &StageCtx, inputs: &Inputs) -> Result<(Setup, Vec<[f64; 2]>), StageError> {
+/// `[optimize] start_lever_rad`, the hand-tuned set under the torque limits. A model whose grips
+/// cannot reach the handles where it stands (its thorax placed in another lab than this chair:
+/// de Leva scaling without a static trial, a handrim lab, the thorax frame of a functional
+/// calibration) is seated by the paper's rule ([`chair::seat_model`]) and the seating is
+/// returned. Returns the set-up, the limits and the seating note.
+pub fn subject_setup(ctx: &StageCtx, inputs: &Inputs) -> Result<(Setup, Vec<TorqueLimit>, Option<String>), StageError> {
     let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
-    let plant = subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
-    let names: Vec<&str> = model.joints().iter().map(|j| j.name.as_str()).collect();
+    let names: Vec<String> = model.joints().iter().map(|j| j.name.clone()).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
     let limits = torque_limits(ctx, inputs, &names)?;
-    let setup = Setup::new(model, plant, ctx.cfg.optimize.start_lever_rad, &limits)?;
-    Ok((setup, limits))
+    let pairs: Vec<[f64; 2]> = limits.iter().map(|l| [l.min_nm, l.max_nm]).collect();
+    let start = ctx.cfg.optimize.start_lever_rad;
+    let plant = subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
+    match Setup::new(model.clone(), plant, start, &pairs) {
+        Ok(setup) => Ok((setup, limits, None)),
+        Err(SimError::Unreachable { residuals, .. }) => {
+            let (seated, d) = chair::seat_model(&model)?;
+            let plant = subject_plant(ctx.cfg, ctx.subject, &seated, &[])?;
+            let setup = Setup::new(seated, plant, start, &pairs)?;
+            let note = format!(
+                "the model's grips are {:.0} / {:.0} mm from the handles where the model stands: seated by the \
+                 paper's rule (moved by [{:.3}, {:.3}, {:.3}] m)",
+                residuals[0] * 1e3,
+                residuals[1] * 1e3,
+                d[0],
+                d[1],
+                d[2]
+            );
+            Ok((setup, limits, Some(note)))
+        }
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// The plant of `sub` in the chair: [`chair::plant_for_model`] with the

@@ -62,7 +62,8 @@ impl Stage for TuneStage {
         let best: serde_json::Value = serde_json::from_str(&best_text).map_err(|e| StageError::encode(&bp, e))?;
         let neighbour: Vec<f64> =
             serde_json::from_value(best["unit"].clone()).map_err(|e| StageError::encode(&bp, format!("unit: {e}")))?;
-        let (base, limits) = subject_setup(ctx, inputs)?;
+        let (base, limits, _) = subject_setup(ctx, inputs)?;
+        let limits: Vec<[f64; 2]> = limits.iter().map(|l| [l.min_nm, l.max_nm]).collect();
         let results = sweep(&ctx.cfg.tune, &ctx.cfg.optimize, &base, &limits, &neighbour)?;
         let penalty = ctx.cfg.optimize.objective.penalty;
         let rec = recommend(&results, penalty);

@@ -95,7 +95,8 @@ pub(super) fn lever_angle(
     measured.band = Some(band(&mm, &ms, cfg.band_sd));
     let mut simulated = Series::line("simulated", pct, sm, 2);
     simulated.dashed = true;
-    let mut series = vec![measured];
+    let has_measured = mm.iter().any(|v| v.is_finite());
+    let mut series = if has_measured { vec![measured] } else { Vec::new() };
     if simulated.y.iter().any(|v| v.is_finite()) {
         series.push(simulated);
     }
@@ -109,11 +110,17 @@ pub(super) fn lever_angle(
     };
     Ok(Figure {
         svg: line(out, cfg, &fig, &figure(ctx, "lever_angle"))?,
-        caption: format!(
-            "Lever angle over the normalised cycle (push onset to push onset): measured mean {} (band) and the \
-             simulated best motion (dashed).",
-            pm_label(cfg.band_sd)
-        ),
+        caption: if has_measured {
+            format!(
+                "Lever angle over the normalised cycle (push onset to push onset): measured mean {} (band) and the \
+                 simulated best motion (dashed).",
+                pm_label(cfg.band_sd)
+            )
+        } else {
+            "Lever angle of the simulated best motion over its normalised cycle (dashed); the subject has no \
+             measured lever trial to compare with."
+                .into()
+        },
     })
 }
 
@@ -411,6 +418,90 @@ pub(super) fn cycle_stats(
             )
             .replace("cycle time", "Cycle time"),
         });
+    }
+    Ok(figs)
+}
+
+/// Unit and axis label of a curves-table column from its name's suffix (`_n`, `_nm`, `_m`,
+/// `_rad_s`, `_rad`), and the factor to the shown unit (radians are shown in degrees).
+fn curve_axis(column: &str) -> Option<(String, f64)> {
+    let (stem, unit, k) = if let Some(s) = column.strip_suffix("_rad_s") {
+        (s, "rad/s", 1.0)
+    } else if let Some(s) = column.strip_suffix("_rad") {
+        (s, "°", 180.0 / std::f64::consts::PI)
+    } else if let Some(s) = column.strip_suffix("_nm") {
+        (s, "N·m", 1.0)
+    } else if let Some(s) = column.strip_suffix("_n") {
+        (s, "N", 1.0)
+    } else if let Some(s) = column.strip_suffix("_m") {
+        (s, "m", 1.0)
+    } else {
+        return None;
+    };
+    Some((format!("{} ({unit})", stem.replace('_', " ")), k))
+}
+
+/// The measured signals of every trial not on the lever (SmartWheel |F| and propulsive moment, or
+/// the marker-only contact trace) over the normalised cycle, mean ± k·SD over the trial's cycles,
+/// one figure per trial and signal, from derived/<s>/cycles/<trial>.curves.parquet. The lever's
+/// cycle curve is the lever-angle figure (with the simulation); the tangential force of a
+/// SmartWheel trial is its moment over the handrim radius and is not drawn twice.
+pub(super) fn cycle_curves(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    inputs: &Inputs,
+) -> Result<Vec<Figure>, StageError> {
+    let mut figs = Vec::new();
+    for t in ctx.subject.propulsion_trials().filter(|t| t.interface != crate::types::Interface::Lever) {
+        let p = inputs.path(cycles::curves(ctx, &t.name))?;
+        let c = read_table(&p)?;
+        let cyc = column(&c, &p, "cycle")?;
+        let pct = column(&c, &p, "percent")?;
+        let ids = unique_in_order(cyc.iter().map(|v| *v as i64));
+        let n = cyc.iter().filter(|v| **v as i64 == ids.first().copied().unwrap_or(0)).count();
+        if ids.is_empty() || n == 0 {
+            continue;
+        }
+        let x: Vec<f64> = pct.iter().take(n).copied().collect();
+        let names: Vec<String> = c.names().into_iter().map(str::to_string).collect();
+        for name in names {
+            if matches!(name.as_str(), "cycle" | "percent" | "tangential_force_n") {
+                continue;
+            }
+            let Some((y_label, k)) = curve_axis(&name) else { continue };
+            let v = column(&c, &p, &name)?;
+            let curves: Vec<Vec<f64>> = v.chunks(n).map(|ch| ch.iter().map(|y| y * k).collect()).collect();
+            let (m, sd) = mean_sd_curves(&curves, n);
+            if !m.iter().any(|y| y.is_finite()) {
+                continue;
+            }
+            let mut s = Series::line(
+                format!("{} cycles (mean {})", curves.len(), pm_label(cfg.band_sd)),
+                x.clone(),
+                m.clone(),
+                1,
+            );
+            s.band = Some(band(&m, &sd, cfg.band_sd));
+            let what = y_label.split(" (").next().unwrap_or(&y_label).to_string();
+            let fig = LineFigure {
+                title: format!("{} {}: {what} over the cycle", ctx.subject.id, t.name),
+                x_label: "cycle (%)".into(),
+                y_label: y_label.clone(),
+                series: vec![s],
+                width: Width::Single,
+                log_y: false,
+            };
+            figs.push(Figure {
+                svg: line(out, cfg, &fig, &figure(ctx, &format!("cycle_{}_{name}", t.name)))?,
+                caption: format!(
+                    "Trial {}: {what} over the normalised cycle (push onset to push onset), mean {} over {} cycles.",
+                    t.name,
+                    pm_label(cfg.band_sd),
+                    curves.len()
+                ),
+            });
+        }
     }
     Ok(figs)
 }

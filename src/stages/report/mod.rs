@@ -55,6 +55,9 @@ fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
     ];
     for t in ctx.subject.propulsion_trials() {
         v.push(cycles::cycles(ctx, &t.name));
+        if t.interface != crate::types::Interface::Lever {
+            v.push(cycles::curves(ctx, &t.name));
+        }
     }
     for t in ctx.subject.marker_trials() {
         v.push(ik::angles(ctx, &t.name));
@@ -177,6 +180,7 @@ impl Stage for ReportStage {
         figs.extend(figures::joint_angles(ctx, cfg, out, inputs)?);
         figs.extend(figures::torque_ranges(ctx, cfg, out, inputs)?);
         figs.extend(figures::cycle_stats(ctx, cfg, out, inputs)?);
+        figs.extend(figures::cycle_curves(ctx, cfg, out, inputs)?);
         figs.push(figures::convergence(ctx, cfg, out, inputs)?);
         let (tune_fig, rec_text) = figures::tuning(ctx, cfg, out, inputs)?;
         figs.push(tune_fig);
