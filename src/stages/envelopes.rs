@@ -1,7 +1,9 @@
 //! `envelopes`: per-joint torque ranges over the propulsion cycles (the paper's Table 1), by
 //! [`crate::kinetics::envelopes`].
 //!
-//! Inputs per propulsion trial with joint torques (a marker file, so `ik` and `id` ran on it): the joint torques derived/<subject>/id/<trial>.parquet (every
+//! Inputs per propulsion trial with joint torques under its measured hand load (a marker file, so
+//! `ik` and `id` ran on it, and a force file; with `[id] external_load = "none"` every trial with
+//! a marker file): the joint torques derived/<subject>/id/<trial>.parquet (every
 //! scalar channel `tau.<joint>`, N·m, on the trial's time base) and the cycles
 //! derived/<subject>/cycles/<trial>.cycles.parquet (`index`, `push_onset_s`, `end_s`).
 //!
@@ -10,8 +12,9 @@
 //! `summary.parquet` + `.csv` + `.md` (one row per joint: `joint, n_cycles, mean_tau_min_nm,
 //! sd_tau_min_nm, mean_tau_max_nm, sd_tau_max_nm`).
 //!
-//! Propulsion trials without markers (SmartWheel-only, lever-force-only) have no torques: they are
-//! left out, named in the summary and in the tables' metadata (`left_out`). A subject with no
+//! Propulsion trials without markers (SmartWheel-only, lever-force-only) have no torques, and those
+//! without a force file only the torques of free arms (no hand load): they are left out, named with
+//! the reason in the summary and in the tables' metadata (`left_out`). A subject with no
 //! trial with torques gets empty tables; the optimizer then uses the fixed limits and says so.
 //!
 //! The torque limits the optimizer reads from these outputs (`[envelopes] limits`) are computed
@@ -19,18 +22,36 @@
 
 use super::outputs::{cycles, envelopes::*, id};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
+use crate::config::Trial;
 use crate::kinetics::envelopes::{cycle_envelopes, cycle_windows, envelopes_table, summary_table};
+use crate::kinetics::inverse_dynamics::ExternalLoad;
 use crate::tables::Table;
 use serde_json::json;
 
 pub struct EnvelopesStage;
+
+/// The subject's propulsion trials split into those whose torques enter the envelopes and the
+/// others with the reason.
+fn split_trials<'a>(ctx: &StageCtx<'a>) -> (Vec<&'a Trial>, Vec<(&'a Trial, &'static str)>) {
+    let free_arms = ctx.cfg.id.external_load == ExternalLoad::NoLoad;
+    let mut used = Vec::new();
+    let mut left = Vec::new();
+    for t in ctx.subject.propulsion_trials() {
+        match (t.markers.is_some(), t.forces.is_some() || free_arms) {
+            (true, true) => used.push(t),
+            (false, _) => left.push((t, "no markers, so no torques")),
+            (true, false) => left.push((t, "no force file, so only the torques of unloaded arms")),
+        }
+    }
+    (used, left)
+}
 
 impl Stage for EnvelopesStage {
     fn name(&self) -> &'static str {
         STAGE
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[id::STAGE, cycles::STAGE]
@@ -38,7 +59,7 @@ impl Stage for EnvelopesStage {
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
         let mut inputs = Vec::new();
         let mut trials = Vec::new();
-        for t in ctx.subject.marker_trials() {
+        for t in split_trials(ctx).0 {
             inputs.push(id::torques(ctx, &t.name));
             inputs.push(cycles::cycles(ctx, &t.name));
             trials.push(t.name.clone());
@@ -49,9 +70,8 @@ impl Stage for EnvelopesStage {
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let sid = &ctx.subject.id;
         let mut rows = Vec::new();
-        let left_out: Vec<&str> =
-            ctx.subject.propulsion_trials().filter(|t| t.markers.is_none()).map(|t| t.name.as_str()).collect();
-        for t in ctx.subject.marker_trials() {
+        let (used, left_out) = split_trials(ctx);
+        for t in &used {
             let tp = inputs.path(id::torques(ctx, &t.name))?;
             let header = crate::parquet_io::read_header(&tp)?;
             let names: Vec<String> =
@@ -66,11 +86,7 @@ impl Stage for EnvelopesStage {
                 cycle_windows(&Table::read_parquet(&cp)?).map_err(|e| StageError::content(&cp, e.to_string()))?;
             rows.extend(cycle_envelopes(&t.name, &torques, &windows));
         }
-        let left_note = if left_out.is_empty() {
-            String::new()
-        } else {
-            format!("{} (no markers, so no torques)", left_out.join(", "))
-        };
+        let left_note = left_out.iter().map(|(t, why)| format!("{} ({why})", t.name)).collect::<Vec<_>>().join(", ");
         let mut env = envelopes_table(&format!("{sid} joint torque range per cycle"), &rows)?;
         let mut sum = summary_table(&format!("{sid} joint torque range (mean ± SD over cycles)"), &rows)?;
         for t in [&mut env, &mut sum] {
@@ -86,7 +102,7 @@ impl Stage for EnvelopesStage {
         out.write_bytes(summary_md(ctx), sum.to_markdown(2).as_bytes())?;
         let n_cycles: std::collections::BTreeSet<(String, usize)> =
             rows.iter().map(|r| (r.trial.clone(), r.cycle)).collect();
-        let mut msg = match ctx.subject.marker_trials().count() {
+        let mut msg = match used.len() {
             0 => "no trial with joint torques: empty envelopes (the optimizer falls back to the fixed limits)"
                 .to_string(),
             n => format!("{} joints over {} cycles of {n} trials", sum.n_rows(), n_cycles.len()),

@@ -46,7 +46,7 @@ use std::path::Path;
 
 pub struct OptimizeStage;
 
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// A `pipeline simulate --params` file for the parameters.
 #[derive(Serialize)]

@@ -33,7 +33,7 @@ use std::path::PathBuf;
 
 pub struct ReportStage;
 
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 /// Every file the stage reads.
 fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
@@ -153,6 +153,26 @@ fn validation_rows(ctx: &StageCtx, inputs: &Inputs) -> Result<Vec<Vec<String>>, 
     Ok(rows)
 }
 
+/// The measured cycles per trial (and over all trials): cycles, cycle time, push share, peak |F|
+/// and peak propulsive moment (mean ± SD over cycles), from derived/<s>/cycles/stats.parquet.
+fn cycle_rows(ctx: &StageCtx, inputs: &Inputs) -> Result<Vec<Vec<String>>, StageError> {
+    let t = read_table(&inputs.path(cycles::stats(ctx))?)?;
+    let Some(trials) = t.texts("trial") else { return Ok(Vec::new()) };
+    let col = |c: &str| t.floats(c).unwrap_or_else(|| vec![f64::NAN; trials.len()]);
+    let n = col("n_cycles");
+    let pairs = [("cycle_time_s", 2), ("push_percent", 1), ("peak_total_force_n", 1), ("peak_moment_nm", 1)]
+        .map(|(k, d)| (col(&format!("mean_{k}")), col(&format!("sd_{k}")), d));
+    Ok(trials
+        .iter()
+        .enumerate()
+        .map(|(i, name)| {
+            let mut row = vec![name.clone(), if n[i].is_finite() { format!("{}", n[i]) } else { "–".into() }];
+            row.extend(pairs.iter().map(|(m, s, d)| crate::tables::fmt_pm(m[i], s[i], *d)));
+            row
+        })
+        .collect())
+}
+
 impl Stage for ReportStage {
     fn name(&self) -> &'static str {
         STAGE
@@ -218,10 +238,16 @@ impl Stage for ReportStage {
             .as_array()
             .and_then(|a| a.iter().find(|x| x["algorithm"] == best_alg))
             .map_or(serde_json::Value::Null, |x| x["best_fitness"].clone());
+        let lever = ctx.subject.lever_trials().next().is_some();
         let page = Page {
-            title: format!("{id}: lever propulsion report"),
+            title: format!("{id}: {} propulsion report", if lever { "lever" } else { "handrim" }),
             facts: vec![
-                format!("Best criterion I = {} J/m ({best_alg}, seed {})", f(&best_i), opt["seed"]),
+                format!(
+                    "{}Best criterion I = {} J/m ({best_alg}, seed {})",
+                    if lever { "" } else { "Simulated lever chair for this subject: " },
+                    f(&best_i),
+                    opt["seed"]
+                ),
                 format!(
                     "Best motion replayed for {} s: lever {}° to {}°, cycle {} s, {} cycles",
                     opt["replay"]["seconds"],
@@ -233,12 +259,29 @@ impl Stage for ReportStage {
                 format!("Tuning: {rec_text}"),
                 playback_note,
             ],
-            tables: vec![TextTable {
-                caption: "Measured vs simulated motion".into(),
-                header: vec!["metric".into(), "measured".into(), "simulated".into()],
-                rows: validation_rows(ctx, inputs)?,
-                note: "Full table: tables/validation.csv.".into(),
-            }]
+            tables: vec![
+                TextTable {
+                    caption: "Measured cycles (mean ± SD over cycles)".into(),
+                    header: [
+                        "trial",
+                        "cycles",
+                        "cycle time (s)",
+                        "push (% of cycle)",
+                        "peak |F| (N)",
+                        "peak moment (N·m)",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                    rows: cycle_rows(ctx, inputs)?,
+                    note: "Full table: tables/cycle_stats.csv.".into(),
+                },
+                TextTable {
+                    caption: "Measured vs simulated motion".into(),
+                    header: vec!["metric".into(), "measured".into(), "simulated".into()],
+                    rows: if lever { validation_rows(ctx, inputs)? } else { Vec::new() },
+                    note: "Full table: tables/validation.csv.".into(),
+                },
+            ]
             .into_iter()
             .filter(|t| !t.rows.is_empty())
             .collect(),
