@@ -40,6 +40,10 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
     let model = crate::model::urdf::load_isb_model(&inputs.path(model::urdf(ctx))?)?;
     let params = crate::stages::problem::subject_plant(ctx.cfg, ctx.subject, &model, &[])?;
     let plant = Plant::new(&model, params)?;
+    // The simulated motion is drawn on the model as the simulator seated it (moved by the paper's
+    // rule when the measured model stands outside the chair), with that chair's levers.
+    let (setup, _, _) = crate::stages::problem::subject_setup(ctx, inputs)?;
+    let sim_plant = Plant::new(&setup.model, setup.plant.clone())?;
     let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
     for t in ctx.subject.marker_trials() {
         let ik = read(ik::angles(ctx, &t.name))?;
@@ -49,13 +53,14 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
     series.push(("/simulated".into(), read(optimize::best_motion(ctx))?, None));
     let mut sources = Vec::new();
     for (k, (topic, angles, markers)) in series.iter().enumerate() {
+        let simulated = markers.is_none();
         let lever_tracks = match markers {
             Some(m) => {
                 let a = m.scalar("lever_angle");
                 levers(&plant, m.rate_hz, m.start_s, [a, a])
             }
             None => levers(
-                &plant,
+                &sim_plant,
                 angles.rate_hz,
                 angles.start_s,
                 [angles.scalar("lever_angle_r"), angles.scalar("lever_angle_l")],
@@ -64,7 +69,7 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
         let colour = if k + 1 == series.len() { [0.835, 0.369, 0.0, 1.0] } else { [0.0, 0.447, 0.698, 1.0] };
         sources.push(Source {
             topic: topic.clone(),
-            model: &model,
+            model: if simulated { &setup.model } else { &model },
             angles,
             markers: markers.as_ref(),
             levers: lever_tracks,
