@@ -233,6 +233,12 @@ pub struct Trial {
     /// Source axes of the marker file (overrides `[ingest] axes`).
     #[serde(default)]
     pub axes: Option<Axes>,
+    /// SmartWheel baseline for the offsets: a recording of the same wheel turning with no hand
+    /// on the rim (relative to the config file). Used by `[preprocess] wheel_offsets = "auto"`
+    /// (instead of the trial's own recoveries) and `"baseline"`; a static recording gives a
+    /// constant offset only.
+    #[serde(default)]
+    pub offsets_from: Option<PathBuf>,
 }
 
 impl Config {

@@ -55,10 +55,6 @@ pub enum HandrimSignal {
 pub struct HandrimConfig {
     /// `total_force` (default) or `mz`.
     pub signal: HandrimSignal,
-    /// Remove SmartWheel dynamic offsets before the final detection (default true).
-    pub remove_offsets: bool,
-    /// Recovery samples this close to a push (s) are left out of the offset fit (default 0.05).
-    pub offset_margin_s: f64,
     /// Handrim radius converting the propulsive moment to a tangential force, m (default 0.265).
     pub handrim_radius_m: f64,
     /// Sign making a right wheel's Mz positive when pushing forward (default -1).
@@ -78,8 +74,6 @@ impl Default for HandrimConfig {
     fn default() -> Self {
         HandrimConfig {
             signal: HandrimSignal::TotalForce,
-            remove_offsets: true,
-            offset_margin_s: 0.05,
             handrim_radius_m: 0.265,
             mz_sign_right: -1.0,
             mz_sign_left: 1.0,
@@ -151,6 +145,10 @@ fn check(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), SettingError> {
 
 fn no_unknown(table: &str, unknown: &BTreeMap<String, IgnoredAny>) -> Result<(), SettingError> {
     match unknown.keys().next() {
+        Some(k) if k == "remove_offsets" || k == "offset_margin_s" => Err(SettingError::new(
+            format!("cycles.{table}.{k}"),
+            "moved: SmartWheel offsets are removed in preprocess (`[preprocess] wheel_offsets`, `wheel_offsets_mz_range_nm`)",
+        )),
         Some(k) => Err(SettingError::new(format!("cycles.{table}.{k}"), "unknown key")),
         None => Ok(()),
     }
@@ -181,7 +179,6 @@ impl CyclesConfig {
                 check(k, v, -1e6, 1e6)?;
             }
         }
-        check("handrim.offset_margin_s", h.offset_margin_s, 0.0, 10.0)?;
         check("handrim.handrim_radius_m", h.handrim_radius_m, 0.05, 1.0)?;
         for (k, v) in [("handrim.mz_sign_right", h.mz_sign_right), ("handrim.mz_sign_left", h.mz_sign_left)] {
             if v != 1.0 && v != -1.0 {
@@ -259,6 +256,8 @@ mod tests {
         let bad: CyclesConfig = toml::from_str("[handrim]\npush_treshold = 2.0\n").unwrap();
         let e = bad.validate().unwrap_err();
         assert_eq!(e.key, "cycles.handrim.push_treshold");
+        let bad: CyclesConfig = toml::from_str("[handrim]\nremove_offsets = true\n").unwrap();
+        assert!(bad.validate().unwrap_err().message.contains("[preprocess] wheel_offsets"));
         let bad: CyclesConfig = toml::from_str("[kinematic]\nmin_radius = 0.2\n").unwrap();
         assert_eq!(bad.validate().unwrap_err().key, "cycles.kinematic.min_radius");
         let j = serde_json::to_value(&c).unwrap();

@@ -7,8 +7,9 @@
 //!   semantics of Kinetics Toolkit's `cycles.detect_cycles` (hysteresis, per-phase minimum and
 //!   maximum durations, push peak bounds; a cycle ends at the next upward crossing even when the
 //!   cycle starting there is rejected).
-//! - [`offsets`]: SmartWheel dynamic offset removal (Chénier et al. 2017): `a·sin θ + b·cos θ + c`
-//!   fitted on recovery samples against the wheel angle and subtracted from the whole channel.
+//! - SmartWheel dynamic offsets are removed before this, in preprocess
+//!   ([`crate::preprocess::wheel_offsets`]), so the forces the cycles and the inverse dynamics
+//!   read are already zeroed.
 //! - [`kinematic`]: marker-only handrim contact rule (hand near the rim and turning with the wheel)
 //!   for recordings without pushrim kinetics.
 //! - [`time_normalise`]: one cycle of a signal resampled on `n_points` points (0 % to 100 %, the
@@ -21,7 +22,6 @@ pub mod config;
 pub mod detect;
 pub mod kinematic;
 pub mod lever;
-pub mod offsets;
 pub mod stats;
 pub mod trial;
 
@@ -29,7 +29,6 @@ pub use config::{CyclesConfig, HandrimConfig, HandrimSignal, KinematicConfig};
 pub use detect::{Cycle, CycleRule, detect_cycles};
 pub use kinematic::{ContactTrace, KinematicRule, contact_trace, handrim_contacts};
 pub use lever::LeverRule;
-pub use offsets::{fit_offsets, remove_offsets, subtract_offsets};
 
 /// What can go wrong finding a trial's cycles.
 #[derive(Debug, thiserror::Error)]

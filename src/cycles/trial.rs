@@ -7,10 +7,8 @@
 //! * **handrim** trials with SmartWheel kinetics (`force`, `moment` in the hub frame,
 //!   `wheel_angle`): the signal is `|F|` (N) or the propulsive moment `Mz·sign` (N·m; the sign by
 //!   wheel side, `mz_sign_right`/`mz_sign_left`), detected with [`super::detect_cycles`] (Kinetics
-//!   Toolkit semantics). With `remove_offsets` the dynamic offsets `a sin θ + b cos θ + c` of every
-//!   force and moment component are fitted on the recoveries of a first detection (shrunk by
-//!   `offset_margin_s` at both ends) against `wheel_angle`, removed, and the cycles detected again.
-//!   The tangential force is `Mz·sign / handrim_radius_m`. `[cycles.handrim]`.
+//!   Toolkit semantics), on forces already zeroed by preprocess
+//!   ([`crate::preprocess::wheel_offsets`]). The tangential force is `Mz·sign / handrim_radius_m`. `[cycles.handrim]`.
 //! * **handrim** trials with markers only: the hand–rim contact rule [`super::kinematic`] on the
 //!   hand and axle markers of the force side (default right). `[cycles.kinematic]`.
 //!
@@ -21,7 +19,7 @@
 //! time-normalised ([`super::stats::curves_table`]).
 
 use super::stats::{self, CycleSignals, CycleStats, StatsGroup};
-use super::{Cycle, contact_trace, detect_cycles, handrim_contacts, lever::lever_cycles, remove_offsets};
+use super::{Cycle, contact_trace, detect_cycles, handrim_contacts, lever::lever_cycles};
 use super::{CyclesConfig, CyclesError, HandrimSignal};
 use crate::series::TimeSeries;
 use crate::tables::Table;
@@ -153,8 +151,8 @@ pub fn trial_cycles(
         }
         Interface::Handrim if ts.channel("moment").is_some() => {
             let hc = &cfg.handrim;
-            let mut force = ts.point("force").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`force`"))?;
-            let mut moment = ts.point("moment").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`moment`"))?;
+            let force = ts.point("force").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`force`"))?;
+            let moment = ts.point("moment").map(<[[f64; 3]]>::to_vec).ok_or_else(|| missing("`moment`"))?;
             let theta = ts.scalar("wheel_angle").map(<[f64]>::to_vec);
             let sign = hc.mz_sign(side);
             let signal = |f: &[[f64; 3]], m: &[[f64; 3]]| -> Vec<f64> {
@@ -166,43 +164,6 @@ pub fn trial_cycles(
                 }
             };
             let rule = hc.rule;
-            if hc.remove_offsets {
-                match &theta {
-                    None => notes.push("no wheel_angle channel: offsets not removed".into()),
-                    Some(th) => {
-                        let first = detect_cycles(&signal(&force, &moment), rate, start, &rule);
-                        let mut mask = vec![false; force.len()];
-                        for c in &first {
-                            if let Some(e) = c.end_s {
-                                let a =
-                                    ((c.recovery_start_s + hc.offset_margin_s - start) * rate).ceil().max(0.0) as usize;
-                                let b = ((e - hc.offset_margin_s - start) * rate).floor().max(0.0) as usize;
-                                mask.iter_mut().take(b.saturating_add(1)).skip(a).for_each(|m| *m = true);
-                            }
-                        }
-                        let n_mask = mask.iter().filter(|m| **m).count();
-                        let mut fixed = 0;
-                        for (arr, name) in [(&mut force, "F"), (&mut moment, "M")] {
-                            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-                                let y: Vec<f64> = arr.iter().map(|v| v[k]).collect();
-                                match remove_offsets(&y, th, &mask) {
-                                    Some(clean) => {
-                                        arr.iter_mut().zip(clean).for_each(|(v, c)| v[k] = c);
-                                        fixed += 1;
-                                    }
-                                    None => {
-                                        notes.push(format!("{name}{axis}: offsets could not be fitted (kept as is)"))
-                                    }
-                                }
-                            }
-                        }
-                        notes.push(format!(
-                            "dynamic offsets removed from {fixed} of 6 components, fitted on {n_mask} recovery samples of {} first-pass cycles",
-                            first.len()
-                        ));
-                    }
-                }
-            }
             let sig_v = signal(&force, &moment);
             let found = detect_cycles(&sig_v, rate, start, &rule);
             let kept = keep(&found, &[&sig_v], rate, start);
@@ -313,7 +274,7 @@ mod tests {
     /// fei-nta trial 2, right SmartWheel, |Mz| rule of the data notes: push onsets 0.88, 1.93,
     /// 2.93, 3.87, 4.88 s.
     #[test]
-    fn smartwheel_mz_rule_with_offsets() {
+    fn smartwheel_mz_rule() {
         let Some(src) = shared("fei-nta-propulsion/day2/trial-02/SW2-02.csv") else { return };
         let ts = stream(&src, "kinetics");
         let cfg = CyclesConfig {
@@ -334,7 +295,6 @@ mod tests {
         let tc = trial_cycles(&ts, "t", Interface::Handrim, Side::Right, &cfg).unwrap();
         eprintln!("{:?} {:?}", tc.notes, tc.cycles.iter().map(|c| c.push_onset_s).collect::<Vec<_>>());
         assert_eq!(tc.rule, "handrim_kinetic");
-        assert!(tc.notes.iter().any(|n| n.contains("6 of 6")), "{:?}", tc.notes);
         let want = [0.88, 1.93, 2.93, 3.87, 4.88];
         assert!(tc.cycles.len() >= want.len(), "{:?}", tc.cycles);
         for (c, w) in tc.cycles.iter().zip(want) {

@@ -2,16 +2,23 @@
 //! or linear), longer gaps left NaN, a zero-lag Butterworth low-pass per signal kind (or with the
 //! cutoff chosen by Winter's residual analysis), and resampling to the trial's one time base
 //! ([`ChannelConditioner`]); and the force-to-marker clock offset from the config or a sync event
-//! present in both files ([`sync_offset`]). The `preprocess` stage streams a trial's files
-//! through these in chunks (src/stages/preprocess.rs).
+//! present in both files ([`sync_offset`]). Before that, on the raw samples: SmartWheel dynamic
+//! offsets removed ([`wheel_offsets`], Kinetics Toolkit's method) and marker label swaps checked
+//! over the subject's trials and optionally fixed ([`labels`]). The `preprocess` stage streams a
+//! trial's files through these in chunks (src/stages/preprocess.rs).
 //!
 //! Order per channel: gap fill -> filter (each finite run separately) -> resample (cubic).
 //! Filtering before resampling also serves as the anti-alias filter.
+
+pub mod labels;
+pub mod wheel_offsets;
 
 use crate::series::{Channel, ChannelKind, Event, Samples};
 use crate::settings::SettingError;
 use crate::signal::{butterworth, gapfill, resample, residual};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+pub use wheel_offsets::{WheelOffsets, WheelOffsetsError, WheelOffsetsMethod};
 
 /// What can go wrong conditioning a trial.
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +29,8 @@ pub enum PreprocessError {
     Filter { channel: String, source: butterworth::FilterError },
     #[error(transparent)]
     Setting(#[from] SettingError),
+    #[error(transparent)]
+    WheelOffsets(#[from] WheelOffsetsError),
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -61,6 +70,26 @@ pub struct PreprocessConfig {
     pub residual_fc_max_hz: f64,
     /// Common output rate in Hz; 0 = the marker rate of each trial.
     pub resample_hz: f64,
+    /// SmartWheel dynamic offsets (`a sin θ + b cos θ + c` per force and moment component,
+    /// [`wheel_offsets`]), removed from the raw samples of streams with `wheel_angle`, `force`
+    /// and `moment` (lever trials untouched): `auto` (default: the trial's `offsets_from`
+    /// recording when it has one, else Kinetics Toolkit's recovery selection on the trial),
+    /// `baseline` (only `offsets_from`; an error without it) or `none`.
+    pub wheel_offsets: WheelOffsetsMethod,
+    /// Range (max − min) of Mz the automatic selection shrinks the recovery samples to, N·m
+    /// (Kinetics Toolkit's 2.24).
+    pub wheel_offsets_mz_range_nm: f64,
+    /// Marker groups whose labels are checked for swaps ([`labels`]), by segment name, e.g.
+    /// `humerus_l = ["LAS", "LPS", "LAI", "LPI", "LLE", "LME"]` (3 to 8 labels; include the
+    /// segment's bony landmarks: a plate alone is near-symmetric). Default none (no check).
+    pub segment_markers: BTreeMap<String, Vec<String>>,
+    /// Relabel the channels of suspected swaps in the output (default false: report only).
+    pub fix_label_swaps: bool,
+    /// Least improvement of the RMS inter-marker distance misfit a relabelling must bring (and
+    /// at most half the misfit must remain) to count as a swap, mm (default 3).
+    pub label_swap_min_mm: f64,
+    /// Shortest swap that begins mid-trial, s (default 0.2).
+    pub label_swap_min_s: f64,
 }
 
 impl Default for PreprocessConfig {
@@ -76,6 +105,12 @@ impl Default for PreprocessConfig {
             residual_fc_min_hz: 1.0,
             residual_fc_max_hz: 20.0,
             resample_hz: 0.0,
+            wheel_offsets: WheelOffsetsMethod::Auto,
+            wheel_offsets_mz_range_nm: wheel_offsets::KTK_MZ_RANGE_NM,
+            segment_markers: BTreeMap::new(),
+            fix_label_swaps: false,
+            label_swap_min_mm: 3.0,
+            label_swap_min_s: 0.2,
         }
     }
 }
@@ -95,6 +130,28 @@ impl PreprocessConfig {
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(SettingError::new(format!("preprocess.{name}"), format!("{v} must be >= 0")));
+            }
+        }
+        crate::settings::check_range(
+            "preprocess.wheel_offsets_mz_range_nm",
+            self.wheel_offsets_mz_range_nm,
+            1e-3,
+            1e3,
+            "N·m",
+        )?;
+        crate::settings::check_range("preprocess.label_swap_min_mm", self.label_swap_min_mm, 0.1, 1e3, "mm")?;
+        crate::settings::check_range("preprocess.label_swap_min_s", self.label_swap_min_s, 0.0, 60.0, "s")?;
+        for (group, labels) in &self.segment_markers {
+            let key = format!("preprocess.segment_markers.{group}");
+            if !(3..=labels::MAX_GROUP).contains(&labels.len()) {
+                return Err(SettingError::new(
+                    key,
+                    format!("{} labels: a group needs 3 to {}", labels.len(), labels::MAX_GROUP),
+                ));
+            }
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(l) = labels.iter().find(|l| l.is_empty() || !seen.insert(l.as_str())) {
+                return Err(SettingError::new(key, format!("label {l:?} empty or listed twice")));
             }
         }
         Ok(())
@@ -312,5 +369,19 @@ mod tests {
         let e = PreprocessConfig { filter_order: 3, ..PreprocessConfig::default() }.validate().unwrap_err();
         assert_eq!(e.key, "preprocess.filter_order");
         assert!(PreprocessConfig::default().validate().is_ok());
+        let c: PreprocessConfig = toml::from_str(
+            "wheel_offsets = \"baseline\"\nfix_label_swaps = true\n[segment_markers]\nhumerus_l = [\"LAS\", \"LPS\", \"LLE\"]\n",
+        )
+        .unwrap();
+        assert_eq!(c.wheel_offsets, WheelOffsetsMethod::Baseline);
+        assert!(c.validate().is_ok() && c.fix_label_swaps);
+        let bad: PreprocessConfig =
+            toml::from_str("[segment_markers]\nhumerus_l = [\"LAS\", \"LAS\", \"LLE\"]\n").unwrap();
+        assert_eq!(bad.validate().unwrap_err().key, "preprocess.segment_markers.humerus_l");
+        let bad: PreprocessConfig = toml::from_str("[segment_markers]\nx = [\"A\", \"B\"]\n").unwrap();
+        assert!(bad.validate().is_err());
+        let bad = PreprocessConfig { wheel_offsets_mz_range_nm: 0.0, ..PreprocessConfig::default() };
+        assert_eq!(bad.validate().unwrap_err().key, "preprocess.wheel_offsets_mz_range_nm");
+        assert!(toml::from_str::<PreprocessConfig>("wheel_offsets = \"maybe\"\n").is_err());
     }
 }

@@ -4,9 +4,10 @@
 //! Outputs per trial, in derived/<subject>/ingest/:
 //! `<trial>.markers.parquet` (marker stream), `<trial>.analog.parquet` (C3D analog
 //! channels, when present), `<trial>.forces.parquet` (lever sensor or SmartWheel
-//! stream), and `<trial>.facts.json` (what the readers saw, for reports).
+//! stream), `<trial>.baseline.parquet` (the trial's `offsets_from` SmartWheel recording), and
+//! `<trial>.facts.json` (what the readers saw, for reports).
 
-use super::outputs::ingest::{STAGE, analog, facts, forces, markers};
+use super::outputs::ingest::{STAGE, analog, baseline, facts, forces, markers};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
 use crate::config::{Config, Trial};
 use crate::readers::{self, ReadOptions};
@@ -47,9 +48,10 @@ impl Stage for Ingest {
         for t in &ctx.subject.trials {
             inputs.extend(t.markers.iter().map(|p| ctx.cfg.resolve(p)));
             inputs.extend(t.forces.iter().map(|p| ctx.cfg.resolve(p)));
+            inputs.extend(t.offsets_from.iter().map(|p| ctx.cfg.resolve(p)));
             trials.push(json!({
                 "name": t.name, "markers": t.markers, "forces": t.forces,
-                "force_side": t.force_side, "axes": t.axes,
+                "force_side": t.force_side, "axes": t.axes, "offsets_from": t.offsets_from,
             }));
         }
         Ok(Plan { inputs, config: json!({ "ingest": ctx.cfg.ingest, "trials": trials }) })
@@ -98,6 +100,18 @@ impl Stage for Ingest {
                 tag(&mut kinetics, ctx, t);
                 out.write_timeseries(forces(ctx, &t.name), &kinetics)?;
                 seen.insert("forces".into(), facts_json(&rec));
+                n_files += 1;
+            }
+            if let Some(b) = &t.offsets_from {
+                let path = inputs.path(cfg.resolve(b))?;
+                let rec = readers::read_path(&path, &opts)?;
+                let mut kinetics = rec
+                    .stream("kinetics")
+                    .cloned()
+                    .ok_or_else(|| StageError::content(&path, "offsets_from: no SmartWheel kinetics in this file"))?;
+                tag(&mut kinetics, ctx, t);
+                out.write_timeseries(baseline(ctx, &t.name), &kinetics)?;
+                seen.insert("offsets_from".into(), facts_json(&rec));
                 n_files += 1;
             }
             out.write_json(facts(ctx, &t.name), &serde_json::Value::Object(seen))?;

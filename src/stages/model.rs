@@ -132,6 +132,7 @@ mod tests {
             sync_offset_s: None,
             sync_event: None,
             axes: None,
+            offsets_from: None,
         }
     }
 

@@ -30,6 +30,10 @@ pub mod ingest {
     pub fn forces(ctx: &StageCtx, trial: &str) -> PathBuf {
         file(ctx, STAGE, &format!("{trial}.forces.parquet"))
     }
+    /// `<trial>.baseline.parquet`: the trial's `offsets_from` SmartWheel recording (N, N·m, rad).
+    pub fn baseline(ctx: &StageCtx, trial: &str) -> PathBuf {
+        file(ctx, STAGE, &format!("{trial}.baseline.parquet"))
+    }
     /// `<trial>.facts.json`: what the readers saw (rates, frames, labels, conversions).
     pub fn facts(ctx: &StageCtx, trial: &str) -> PathBuf {
         file(ctx, STAGE, &format!("{trial}.facts.json"))

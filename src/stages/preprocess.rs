@@ -14,9 +14,15 @@
 //! supports, so chunked output equals whole-trial output to rounding; trials shorter
 //! than one chunk are processed whole.
 //!
+//! Before conditioning, on the raw samples: SmartWheel offsets are fitted on the whole force
+//! stream (or its `offsets_from` baseline) and subtracted from every chunk
+//! ([`crate::preprocess::wheel_offsets`]); marker label swaps are checked over all the
+//! subject's trials first (the consensus needs them all) and, with `fix_label_swaps`, the
+//! marker chunks relabelled ([`crate::preprocess::labels`]).
+//!
 //! Output: derived/<subject>/preprocess/<trial>.parquet (stream "trial": marker
 //! channels, then force channels) and <trial>.report.json (gaps filled and left,
-//! cutoffs, sync offset).
+//! cutoffs, sync offset, wheel offsets, label check).
 
 use super::outputs::{
     ingest,
@@ -24,8 +30,10 @@ use super::outputs::{
 };
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
 use crate::config::Trial;
-use crate::parquet_io::{SeriesWriter, read_header, read_rows};
-use crate::preprocess::{ChannelConditioner, PreprocessConfig, sync_offset};
+use crate::parquet_io::{SeriesWriter, read_channels, read_header, read_rows};
+use crate::preprocess::labels::{self, LabelCheckParams, TrialLabelCheck};
+use crate::preprocess::wheel_offsets::{self, WheelOffsetsMethod};
+use crate::preprocess::{ChannelConditioner, PreprocessConfig, PreprocessError, sync_offset};
 use crate::series::{Event, TimeSeries};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -43,7 +51,7 @@ impl Stage for Preprocess {
         STAGE
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[ingest::STAGE]
@@ -57,20 +65,41 @@ impl Stage for Preprocess {
             }
             if t.forces.is_some() {
                 inputs.push(ingest::forces(ctx, &t.name));
+                if t.offsets_from.is_some() && ctx.cfg.preprocess.wheel_offsets != WheelOffsetsMethod::None {
+                    inputs.push(ingest::baseline(ctx, &t.name));
+                }
             }
-            trials.push(json!({"name": t.name, "sync_offset_s": t.sync_offset_s, "sync_event": t.sync_event}));
+            trials.push(json!({
+                "name": t.name, "sync_offset_s": t.sync_offset_s, "sync_event": t.sync_event,
+                "offsets_from": t.offsets_from,
+            }));
         }
         Ok(Plan { inputs, config: json!({"preprocess": ctx.cfg.preprocess, "trials": trials}) })
     }
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let pp = &ctx.cfg.preprocess;
         let mut rows = 0;
+        let mut extras = Vec::new();
         for t in &ctx.subject.trials {
             let m = t.markers.as_ref().map(|_| inputs.path(ingest::markers(ctx, &t.name))).transpose()?;
             let f = t.forces.as_ref().map(|_| inputs.path(ingest::forces(ctx, &t.name))).transpose()?;
+            let baseline = match (&f, &t.offsets_from) {
+                (Some(_), Some(_)) if pp.wheel_offsets != WheelOffsetsMethod::None => {
+                    Some(inputs.path(ingest::baseline(ctx, &t.name))?)
+                }
+                _ => None,
+            };
+            extras.push((m, f, TrialExtras { baseline, labels: None }));
+        }
+        let checks =
+            check_labels(ctx.subject.trials.iter().zip(&extras).map(|(t, e)| (t.name.as_str(), e.0.as_deref())), pp)?;
+        for (e, c) in extras.iter_mut().zip(checks) {
+            e.2.labels = c;
+        }
+        for (t, (m, f, extra)) in ctx.subject.trials.iter().zip(&extras) {
             let mut trial_report = None;
             out.write(series(ctx, &t.name), |tmp| {
-                let r = preprocess_trial(m.as_deref(), f.as_deref(), t, pp, tmp)?;
+                let r = preprocess_trial(m.as_deref(), f.as_deref(), t, pp, extra, tmp)?;
                 rows += r.rows;
                 trial_report = Some(r);
                 Ok(())
@@ -79,6 +108,41 @@ impl Stage for Preprocess {
         }
         Ok(format!("{} trials, {rows} rows", ctx.subject.trials.len()))
     }
+}
+
+/// One trial's label check and the subject's groups it was checked against.
+pub type TrialLabels = (TrialLabelCheck, Vec<labels::GroupCheck>);
+
+/// What a trial's processing needs beyond its own files: the `offsets_from` baseline (ingest
+/// output) and the subject-wide label check's result for it.
+#[derive(Debug, Clone, Default)]
+pub struct TrialExtras {
+    pub baseline: Option<std::path::PathBuf>,
+    pub labels: Option<TrialLabels>,
+}
+
+/// The label check of `[preprocess.segment_markers]` over the subject's marker trials (name,
+/// ingest marker file), one entry per trial (None without markers or without groups).
+pub fn check_labels<'a>(
+    trials: impl Iterator<Item = (&'a str, Option<&'a Path>)>,
+    pp: &PreprocessConfig,
+) -> Result<Vec<Option<TrialLabels>>, StageError> {
+    let trials: Vec<(&str, Option<&Path>)> = trials.collect();
+    if pp.segment_markers.is_empty() {
+        return Ok(trials.iter().map(|_| None).collect());
+    }
+    let names: Vec<&str> = pp.segment_markers.values().flatten().map(String::as_str).collect();
+    let mut series = Vec::new();
+    for (n, p) in &trials {
+        if let Some(p) = p {
+            series.push((*n, read_channels(p, &names)?));
+        }
+    }
+    let named: Vec<(&str, &TimeSeries)> = series.iter().map(|(n, s)| (*n, s)).collect();
+    let params = LabelCheckParams { min_gain_mm: pp.label_swap_min_mm, min_run_s: pp.label_swap_min_s };
+    let res = labels::check_subject(&named, &pp.segment_markers, &params);
+    let mut by_trial = res.trials.into_iter();
+    Ok(trials.iter().map(|(_, p)| p.and_then(|_| by_trial.next()).map(|c| (c, res.groups.clone()))).collect())
 }
 
 /// What preprocessing did to one trial.
@@ -94,18 +158,21 @@ pub fn preprocess_trial(
     forces: Option<&Path>,
     trial: &Trial,
     pp: &PreprocessConfig,
+    extras: &TrialExtras,
     out_path: &Path,
 ) -> Result<TrialReport, StageError> {
-    preprocess_trial_chunked(markers, forces, trial, pp, out_path, CHUNK_S, PAD_S)
+    preprocess_trial_chunked(markers, forces, trial, pp, extras, out_path, CHUNK_S, PAD_S)
 }
 
 /// [`preprocess_trial`] with a chosen chunk length and margin in s (tests use short
 /// chunks to check that chunking does not change the result).
+#[allow(clippy::too_many_arguments)]
 pub fn preprocess_trial_chunked(
     markers: Option<&Path>,
     forces: Option<&Path>,
     trial: &Trial,
     pp: &PreprocessConfig,
+    extras: &TrialExtras,
     out_path: &Path,
     chunk_s: f64,
     pad_s: f64,
@@ -132,6 +199,7 @@ pub fn preprocess_trial_chunked(
     let n_out = if base.len == 0 { 0 } else { (span * rate + 1e-9).floor() as usize + 1 };
 
     let mut header = TimeSeries::new("trial", rate, t0, n_out);
+    let is_marker_source = |h: &TimeSeries| mh.as_ref().is_some_and(|m| std::ptr::eq(m, h));
     header.frame = base.frame.clone();
     let mut names_used = std::collections::BTreeSet::new();
     let mut sources: Vec<(&TimeSeries, f64, &Path)> = Vec::new();
@@ -159,6 +227,61 @@ pub fn preprocess_trial_chunked(
         }
     }
     header.provenance.push(sync_note.clone());
+    let in_trial = |e: PreprocessError| StageError::from(e).in_trial(&trial.name);
+    // SmartWheel offsets, fitted on the whole raw force stream (or its baseline).
+    let mut wheel_json = json!({"method": "none", "why": "no force file"});
+    let mut wheel = None;
+    if let (Some(h), Some(p)) = (&fh, forces) {
+        wheel_json = if !wheel_offsets::is_smartwheel(h) {
+            json!({"method": "none", "why": "not a SmartWheel stream (no wheel_angle, force and moment)"})
+        } else if pp.wheel_offsets == WheelOffsetsMethod::None {
+            json!({"method": "none", "why": "[preprocess] wheel_offsets = \"none\""})
+        } else {
+            if pp.wheel_offsets == WheelOffsetsMethod::Baseline && extras.baseline.is_none() {
+                return Err(in_trial(wheel_offsets::WheelOffsetsError::NoBaseline.into()));
+            }
+            let cols = ["force", "moment", "wheel_angle"];
+            let ts = read_channels(p, &cols)?;
+            let base = extras.baseline.as_deref().map(|b| read_channels(b, &cols)).transpose()?;
+            let name = trial.offsets_from.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+            let fit = wheel_offsets::fit_wheel_offsets(
+                &ts,
+                base.as_ref().map(|b| (b, name.as_str())),
+                pp.wheel_offsets_mz_range_nm,
+            )
+            .map_err(|e| in_trial(e.into()))?;
+            match fit {
+                Some(w) => {
+                    header.provenance.push(w.describe());
+                    let j = w.to_json();
+                    wheel = Some(w);
+                    j
+                }
+                None => json!({"method": "none", "why": "not a SmartWheel stream"}),
+            }
+        };
+    }
+    // Label swaps: reported always, fixed on request.
+    let mut label_json = json!(null);
+    let mut relabels: &[labels::Relabel] = &[];
+    if let Some((check, groups)) = &extras.labels {
+        let fixed = pp.fix_label_swaps && !check.relabels.is_empty();
+        for s in &check.swaps {
+            let line = labels::describe(s);
+            header.provenance.push(if fixed {
+                format!("{line}: relabelled")
+            } else {
+                format!("{line}: reported, not fixed")
+            });
+        }
+        if fixed {
+            relabels = &check.relabels;
+        }
+        label_json = json!({
+            "suspected_swaps": check.swaps, "fixed": fixed, "relabels": if fixed { json!(check.relabels) } else { json!([]) },
+            "distances_mm": check.distances_mm, "groups": groups,
+        });
+    }
     let mut plans: Vec<Option<ChannelConditioner>> = (0..header.channels.len()).map(|_| None).collect();
     let steps = pp.describe(rate, t0);
     header.provenance.push(steps);
@@ -182,7 +305,12 @@ pub fn preprocess_trial_chunked(
                 let last = (((tb - off + pad_s - h.start_s) * h.rate_hz).ceil().max(0.0) as usize + 1).min(h.len);
                 (first.min(h.len), last)
             };
-            let src = read_rows(path, s0, s1 - s0)?;
+            let mut src = read_rows(path, s0, s1 - s0)?;
+            if is_marker_source(h) {
+                labels::apply_relabels(&mut src, s0, relabels);
+            } else if let Some(w) = &wheel {
+                w.apply(&mut src);
+            }
             let src_start = src.start_s + off;
             for ch in &src.channels {
                 let plan = plans[ci].get_or_insert_with(|| ChannelConditioner::new(ch, src.rate_hz, pp));
@@ -213,6 +341,7 @@ pub fn preprocess_trial_chunked(
         json: json!({
             "trial": trial.name, "rate_hz": rate, "start_s": t0, "rows": rows,
             "sync": sync_note, "sync_offset_s": offset, "channels": channels,
+            "wheel_offsets": wheel_json, "label_check": label_json,
         }),
     })
 }

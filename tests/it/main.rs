@@ -9,6 +9,7 @@ mod id_stage;
 mod ik;
 mod ik_real;
 mod kill_resume;
+mod labels_real;
 mod layering;
 mod mutation;
 mod optimize_stage;
@@ -21,6 +22,7 @@ mod sim;
 mod synth;
 mod util;
 mod validate_stage;
+mod wheel_offsets_real;
 
 #[global_allocator]
 static ALLOC: alloc_count::Counting = alloc_count::Counting;

@@ -86,10 +86,12 @@ fn chunked_processing_equals_whole_trial_processing() {
     let whole = dir.join("whole.parquet");
     let chunked = dir.join("chunked.parquet");
     use propel::stages::preprocess::preprocess_trial_chunked;
-    preprocess_trial_chunked(Some(&m), Some(&f), trial, &cfg.preprocess, &whole, 1000.0, 5.0).unwrap();
+    preprocess_trial_chunked(Some(&m), Some(&f), trial, &cfg.preprocess, &Default::default(), &whole, 1000.0, 5.0)
+        .unwrap();
     // 0.5 s chunks with a 1.5 s margin on a 4 s trial: the sources are read in
     // slices, and chunk boundaries fall inside finite runs and near gaps.
-    preprocess_trial_chunked(Some(&m), Some(&f), trial, &cfg.preprocess, &chunked, 0.5, 1.5).unwrap();
+    preprocess_trial_chunked(Some(&m), Some(&f), trial, &cfg.preprocess, &Default::default(), &chunked, 0.5, 1.5)
+        .unwrap();
     let a = read_timeseries(&whole).unwrap();
     let b = read_timeseries(&chunked).unwrap();
     assert_eq!(a.len, b.len);
