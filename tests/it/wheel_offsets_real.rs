@@ -342,8 +342,18 @@ fn fei_nta_static_baseline_through_the_pipeline() {
     assert_eq!(w["constant_only"], true, "{w}");
     assert_eq!(w["samples_used"], w["samples_total"]);
     assert_eq!(w["coefficients"]["Fx"]["a"], 0.0);
-    let prov = propel::parquet_io::read_timeseries(&dir.join("derived/F02/preprocess/t02.parquet")).unwrap().provenance;
-    assert!(prov.iter().any(|p| p.contains("constant c only")), "{prov:?}");
+    let out = propel::parquet_io::read_timeseries(&dir.join("derived/F02/preprocess/t02.parquet")).unwrap();
+    assert!(out.provenance.iter().any(|p| p.contains("constant c only")), "{:?}", out.provenance);
+    // The output force is the raw force minus the reference recording's mean (the filter is
+    // linear), component by component: checked with the means of the two files read here.
+    let mean_of =
+        |ts: &TimeSeries, k: usize| mean(ts.point("force").unwrap().iter().map(|v| v[k]).filter(|v| v.is_finite()));
+    let (raw, reference) = (kinetics(&sw), kinetics(&base));
+    for k in 0..3 {
+        let (o, r, c) = (mean_of(&out, k), mean_of(&raw, k), mean_of(&reference, k));
+        eprintln!("  F{k}: raw mean {r:.2} N, reference mean {c:.2} N, output mean {o:.2} N");
+        assert!((o - (r - c)).abs() < 0.1, "F{k}: {o} vs {r} - {c}");
+    }
     std::fs::write(dir.join("pipeline.toml"), toml("wheel_offsets = \"baseline\"", "")).unwrap();
     let o = pipeline(&dir, &["run", "--quiet", "--stage", "preprocess"]);
     assert!(!o.status.success());
