@@ -199,17 +199,17 @@ pub fn preprocess_trial_chunked(
     let n_out = if base.len == 0 { 0 } else { (span * rate + 1e-9).floor() as usize + 1 };
 
     let mut header = TimeSeries::new("trial", rate, t0, n_out);
-    let is_marker_source = |h: &TimeSeries| mh.as_ref().is_some_and(|m| std::ptr::eq(m, h));
     header.frame = base.frame.clone();
     let mut names_used = std::collections::BTreeSet::new();
-    let mut sources: Vec<(&TimeSeries, f64, &Path)> = Vec::new();
+    // (header, clock offset, file, whether it is the marker file)
+    let mut sources: Vec<(&TimeSeries, f64, &Path, bool)> = Vec::new();
     if let (Some(h), Some(p)) = (&mh, markers) {
-        sources.push((h, 0.0, p));
+        sources.push((h, 0.0, p, true));
     }
     if let (Some(h), Some(p)) = (&fh, forces) {
-        sources.push((h, offset, p));
+        sources.push((h, offset, p, false));
     }
-    for (h, off, _) in &sources {
+    for (h, off, _, _) in &sources {
         for ch in &h.channels {
             let mut c = ch.clone();
             if !names_used.insert(c.name.clone()) {
@@ -295,7 +295,7 @@ pub fn preprocess_trial_chunked(
         let tb = t0 + (b - 1) as f64 / rate;
         let mut chunk = TimeSeries::new("trial", rate, ta, b - a);
         let mut ci = 0;
-        for (h, off, path) in &sources {
+        for (h, off, path, is_markers) in &sources {
             // Source rows covering [ta - PAD, tb + PAD] in the source clock.
             let whole = h.len as f64 <= (chunk_s + 2.0 * pad_s) * h.rate_hz;
             let (s0, s1) = if whole {
@@ -306,7 +306,7 @@ pub fn preprocess_trial_chunked(
                 (first.min(h.len), last)
             };
             let mut src = read_rows(path, s0, s1 - s0)?;
-            if is_marker_source(h) {
+            if *is_markers {
                 labels::apply_relabels(&mut src, s0, relabels);
             } else if let Some(w) = &wheel {
                 w.apply(&mut src);
