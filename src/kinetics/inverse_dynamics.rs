@@ -1,5 +1,6 @@
-//! Joint torques of a recorded trial by inverse dynamics with the measured lever load at the
-//! hands (the paper's measured-load inverse dynamics): [`inverse_dynamics`].
+//! Joint torques of a recorded trial by inverse dynamics with the measured load at the hands
+//! (the paper's measured-load inverse dynamics): [`inverse_dynamics`] (lever) and
+//! [`inverse_dynamics_with`] (lever, handrim or none: [`LoadInput`]), one RNEA loop for all.
 //!
 //! 1. joint angles `q.<joint>` (rad; one scalar channel per model joint, NaN where IK flagged a
 //!    frame);
@@ -13,6 +14,14 @@
 //!    lever is the trial's force side (or the force file's `side`); the other hand gets the mirror
 //!    image ([`UnmeasuredSide::Mirror`], symmetric bilateral propulsion, the paper's assumption) or
 //!    no load ([`UnmeasuredSide::NoLoad`]);
+//!    For a handrim trial ([`LoadInput::Handrim`], [`HandrimInput`]) the load comes from the
+//!    instrumented wheel by [`super::handrim_load`]: per frame, the SmartWheel's hub-frame force
+//!    and moment, the wheel (hub and chair axes in the model's world) and the hand point (a hand
+//!    marker, else the model's grip point by forward kinematics) give the hand's load on the rim
+//!    at its contact point (the hand point projected on the rim circle); it is moved to the
+//!    model's grip point (`M_grip = M_c + (c − grip) × F`), so the RNEA below is the same. The
+//!    unmeasured hand gets the mirror image (contact point and load mirrored in the world's
+//!    sagittal plane) or nothing, as for the lever;
 //! 4. torques by RNEA ([`crate::dynamics::rnea::rnea`]) on the subject's model with the lever's
 //!    reaction on each hand, `ExternalWrench::at_frame(grip_r | grip_l, −f, −m)`: the wrench
 //!    applied TO the hand is minus the load the hand applies to the handle, at the model's grip
@@ -24,19 +33,22 @@
 //! series the torques are those without external load, said in the metadata and the report.
 //!
 //! Output channels: `tau.<joint>` N·m, `q.<joint>` rad (filtered), `qd.<joint>` rad/s,
-//! `qdd.<joint>` rad/s², `hand_force_r`/`_l` N and `hand_moment_r`/`_l` N·m about the grip point
-//! (world axes, the load the hand applies; NaN where none is known), the angles' events and
-//! provenance; and a report (JSON: load source per side, NaN frames, per-joint torque range).
+//! `qdd.<joint>` rad/s², `hand_force_r`/`_l` N and `hand_moment_r`/`_l` N·m about the model's grip
+//! point (world axes, the load the hand applies to the lever or rim; NaN where none is known),
+//! for a handrim trial also `hand_point_r`/`_l` (the contact point on the rim, world, m), the
+//! angles' events and provenance; and a report (JSON: load source per side, NaN frames,
+//! per-joint torque range).
 
 use super::KineticsError;
 use super::derivatives::{DerivativeMethod, differentiate};
+use super::handrim_load::{HandrimConfig, RimContact, RimGeometry, Wheel, handrim_load};
 use super::lever_load::{HandLoad, LeftSensorFrame, LeverGeometry, hand_load};
-use crate::dynamics::{Data, ExternalWrench, rnea::rnea};
+use crate::dynamics::{Data, ExternalWrench, kinematics::frames_forward_kinematics, rnea::rnea};
 use crate::model::Model;
 use crate::series::{Channel, ChannelKind, Event, Samples, TimeSeries};
 use crate::settings::SettingError;
 use crate::types::Side;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -95,6 +107,9 @@ pub struct IdConfig {
     /// The sensor's moment reading (N·m, about the sensor origin, lever sensor frame) with the
     /// lever unloaded, subtracted from every moment sample (default [0, 0, 0]).
     pub sensor_moment_offset_nm: [f64; 3],
+    /// Handrim (SmartWheel) trials: rim radius, axle and hand markers, the chair frame without
+    /// axle markers, the hub-frame conventions per side (`[id.handrim]`, see [`HandrimConfig`]).
+    pub handrim: HandrimConfig,
 }
 
 impl Default for IdConfig {
@@ -108,6 +123,7 @@ impl Default for IdConfig {
             left_sensor_frame: LeftSensorFrame::Shared,
             sensor_force_offset_n: [0.0; 3],
             sensor_moment_offset_nm: [0.0; 3],
+            handrim: HandrimConfig::default(),
         }
     }
 }
@@ -145,7 +161,7 @@ impl IdConfig {
                 ));
             }
         }
-        Ok(())
+        self.handrim.validate()
     }
 
     /// The derivative method of this config.
@@ -186,6 +202,7 @@ fn point<'a>(ts: &'a TimeSeries, name: &str, what: &'static str) -> Result<&'a [
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Source {
     Measured,
+    MeasuredRim,
     Mirrored(Side),
     Unmeasured,
     NoRecording,
@@ -196,6 +213,10 @@ impl Source {
     fn describe(self, side: Side) -> String {
         match self {
             Source::Measured => format!("measured: {} lever sensor", side.name()),
+            Source::MeasuredRim => format!(
+                "measured: {} SmartWheel (hub load moved to the hand's contact point on the rim, then to the grip point)",
+                side.name()
+            ),
             Source::Mirrored(from) => format!(
                 "mirror of the measured {} hand's load (id.unmeasured_side = \"mirror\": symmetric bilateral \
                  propulsion assumed)",
@@ -207,7 +228,7 @@ impl Source {
         }
     }
     fn applied(self) -> bool {
-        matches!(self, Source::Measured | Source::Mirrored(_))
+        matches!(self, Source::Measured | Source::MeasuredRim | Source::Mirrored(_))
     }
 }
 
@@ -276,6 +297,73 @@ pub fn inverse_dynamics(
     force_side: Option<Side>,
     cfg: &IdConfig,
 ) -> Result<(TimeSeries, serde_json::Value), KineticsError> {
+    let input = match loads {
+        Some(series) => LoadInput::Lever { series, side: force_side },
+        None => LoadInput::None,
+    };
+    inverse_dynamics_with(model, q, input, cfg)
+}
+
+/// The hand-load recording of a trial, for [`inverse_dynamics_with`].
+#[derive(Debug, Clone, Copy)]
+pub enum LoadInput<'a> {
+    /// No hand-force recording: torques without external load.
+    None,
+    /// The lever sensor series (see [`inverse_dynamics`]) and the lever's side (None: the
+    /// series' `lever.side`/`side` metadata).
+    Lever { series: &'a TimeSeries, side: Option<Side> },
+    /// An instrumented wheel, already in the model's world per frame.
+    Handrim(&'a HandrimInput),
+}
+
+/// One instrumented wheel's recording on the angles' time base (one entry per frame, NaN =
+/// missing), everything but the hub-frame load in the model's world (m).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandrimInput {
+    /// The wheel's side.
+    pub side: Side,
+    /// Force (N) and moment (N·m about the hub) the hand applies to the rim, hub frame.
+    pub force_hub: Vec<[f64; 3]>,
+    pub moment_hub: Vec<[f64; 3]>,
+    /// Axle centre of this wheel, world, m.
+    pub hub: Vec<[f64; 3]>,
+    /// Chair axes in the world (columns X forward, Y up, Z right).
+    pub axes: Vec<Matrix3<f64>>,
+    /// The hand point projected on the rim (a hand marker), world, m; NaN: the model's grip
+    /// point of that side (forward kinematics) is used instead.
+    pub hand: Vec<[f64; 3]>,
+    /// Rim radius and hub-frame convention of this wheel.
+    pub geometry: RimGeometry,
+}
+
+impl HandrimInput {
+    fn check_len(&self, n: usize) -> Result<(), KineticsError> {
+        let lens = [
+            ("force", self.force_hub.len()),
+            ("moment", self.moment_hub.len()),
+            ("axle", self.hub.len()),
+            ("chair axes", self.axes.len()),
+            ("hand point", self.hand.len()),
+        ];
+        match lens.iter().find(|(_, l)| *l != n) {
+            Some((what, l)) => Err(KineticsError::HandrimLength { what, len: *l, frames: n }),
+            None => Ok(()),
+        }
+    }
+}
+
+fn finite3(p: &[f64; 3]) -> bool {
+    p.iter().all(|v| v.is_finite())
+}
+
+/// [`inverse_dynamics`] with the hand loads from any [`LoadInput`]: the same kinematics,
+/// RNEA loop, missing-data rule and outputs; a handrim load also writes `hand_point_r`/`_l`.
+pub fn inverse_dynamics_with(
+    model: &Model,
+    q: &TimeSeries,
+    input: LoadInput<'_>,
+    cfg: &IdConfig,
+) -> Result<(TimeSeries, serde_json::Value), KineticsError> {
     cfg.validate()?;
     let n = q.len;
     let nq = model.nq();
@@ -300,12 +388,43 @@ pub fn inverse_dynamics(
     let mut notes: Vec<String> = Vec::new();
     let mut sources = [(Side::Right, Source::NoRecording), (Side::Left, Source::NoRecording)];
     let mut hand: [Vec<HandLoad>; 2] = [Vec::new(), Vec::new()];
-    match (loads, cfg.external_load) {
+    // Handrim: the input, the measured hand's index and whether the other one is mirrored.
+    let mut rim: Option<(&HandrimInput, usize, Option<usize>)> = None;
+    let mut points: [Vec<[f64; 3]>; 2] = [Vec::new(), Vec::new()];
+    let loads = match input {
+        LoadInput::Lever { series, .. } => Some(series),
+        _ => None,
+    };
+    let force_side = match input {
+        LoadInput::Lever { side, .. } => side,
+        _ => None,
+    };
+    match (input, cfg.external_load) {
         (_, ExternalLoad::NoLoad) => {
             sources = [(Side::Right, Source::Disabled), (Side::Left, Source::Disabled)];
         }
-        (None, ExternalLoad::Measured) => {}
-        (Some(l), ExternalLoad::Measured) => {
+        (LoadInput::None, ExternalLoad::Measured) => {}
+        (LoadInput::Handrim(h), ExternalLoad::Measured) => {
+            h.check_len(n)?;
+            let (mi, oi) = if h.side == Side::Right { (0, 1) } else { (1, 0) };
+            hand[mi] = vec![HandLoad::NAN; n];
+            points[mi] = vec![[f64::NAN; 3]; n];
+            sources[mi] = (h.side, Source::MeasuredRim);
+            let mirror = match cfg.unmeasured_side {
+                UnmeasuredSide::Mirror => {
+                    hand[oi] = vec![HandLoad::NAN; n];
+                    points[oi] = vec![[f64::NAN; 3]; n];
+                    sources[oi] = (h.side.other(), Source::Mirrored(h.side));
+                    Some(oi)
+                }
+                UnmeasuredSide::NoLoad => {
+                    sources[oi] = (h.side.other(), Source::Unmeasured);
+                    None
+                }
+            };
+            rim = Some((h, mi, mirror));
+        }
+        (LoadInput::Lever { series: l, .. }, ExternalLoad::Measured) => {
             let same_rate = (l.rate_hz - rate).abs() <= 1e-9 * rate.abs().max(1.0);
             let same_start = (l.start_s - q.start_s).abs() <= 0.5 / rate.abs().max(1e-9);
             if l.len != n || !same_rate || !same_start {
@@ -355,6 +474,7 @@ pub fn inverse_dynamics(
     // Grip frames and the tree each load acts on.
     let (tree, n_trees) = trees(model);
     let mut applied: Vec<(usize, Option<usize>, usize)> = Vec::new(); // (frame, tree, hand index)
+    let mut grip_of: [Option<usize>; 2] = [None, None];
     for (k, (side, src)) in sources.iter().enumerate() {
         if !src.applied() {
             continue;
@@ -365,6 +485,7 @@ pub fn inverse_dynamics(
             .ok_or_else(|| KineticsError::NoGripFrame { frame: fname.to_string(), side: *side })?;
         let t = model.frames().get(frame).and_then(|f| f.parent).and_then(|j| tree.get(j).copied());
         applied.push((frame, t, k));
+        grip_of[k] = Some(frame);
     }
 
     // Per-frame RNEA: one Data, buffers allocated once.
@@ -383,6 +504,27 @@ pub fn inverse_dynamics(
             } else {
                 (qb[j], qdb[j], qddb[j]) = (0.0, 0.0, 0.0);
                 bad[tree[j]] = true;
+            }
+        }
+        if let Some((h, mi, mirror)) = rim {
+            // The grip points at this frame's (filtered) angles; the load moved to them.
+            frames_forward_kinematics(model, &mut data, &qb)?;
+            let grip = |k: usize| grip_of[k].and_then(|f| data.o_mf.get(f)).map(|p| p.translation);
+            let (gm, go) = (grip(mi), mirror.and_then(grip));
+            let hand_pt = if finite3(&h.hand[i]) { Some(Vector3::from(h.hand[i])) } else { gm };
+            let wheel = Wheel { hub: Vector3::from(h.hub[i]), axes: h.axes[i] };
+            let rc = match hand_pt {
+                Some(p) => handrim_load(h.force_hub[i], h.moment_hub[i], &wheel, h.side, &h.geometry, p),
+                None => RimContact::NAN,
+            };
+            if let (true, Some(g)) = (rc.is_finite(), gm) {
+                hand[mi][i] = finite_or_nan(&rc.moment_about(g));
+                points[mi][i] = rc.point;
+                if let (Some(oi), Some(g)) = (mirror, go) {
+                    let m = rc.mirrored();
+                    hand[oi][i] = finite_or_nan(&m.moment_about(g));
+                    points[oi][i] = m.point;
+                }
             }
         }
         wrenches.clear();
@@ -438,6 +580,10 @@ pub fn inverse_dynamics(
         let missing = if src.applied() { hand[k].iter().filter(|h| !h.is_finite()).count() } else { n };
         out.push(Channel::point(format!("hand_force_{}", side.letter()), ChannelKind::Force, "N", "N", f));
         out.push(Channel::point(format!("hand_moment_{}", side.letter()), ChannelKind::Moment, "N·m", "N·m", m));
+        if rim.is_some() {
+            let p = if points[k].len() == n { std::mem::take(&mut points[k]) } else { vec![[f64::NAN; 3]; n] };
+            out.push(Channel::point(format!("hand_point_{}", side.letter()), ChannelKind::Other, "m", "m", p));
+        }
         let text = src.describe(*side);
         out.meta.insert(format!("id.load_{}", side.name()), text.clone());
         out.provenance.push(format!("id: {} hand load: {text}", side.name()));
@@ -456,13 +602,25 @@ pub fn inverse_dynamics(
     out.events = events;
     let mut prov: Vec<String> = q.provenance.iter().map(|p| format!("[q] {p}")).collect();
     prov.push(format!("id: derivatives: {}", method.describe()));
-    prov.push(format!(
-        "id: filtered angles enter the dynamics; RNEA with gravity {:?} m/s², lever reaction on the hands at \
-         the model's grip frames (sensor-to-grip {:?} m in the lever frame, left sensor frame {})",
-        <[f64; 3]>::from(model.gravity()),
-        cfg.sensor_to_grip_m,
-        cfg.left_sensor_frame.as_str()
-    ));
+    match rim {
+        Some((h, _, _)) => prov.push(format!(
+            "id: filtered angles enter the dynamics; RNEA with gravity {:?} m/s², the rim's reaction on the \
+             hands: {} SmartWheel hub load (hub axes {}, hub angle {:.1} deg) moved to the contact point on a \
+             {} m rim, then to the model's grip frames",
+            <[f64; 3]>::from(model.gravity()),
+            h.side.name(),
+            h.geometry.hub_axes.as_str(),
+            h.geometry.hub_angle_rad.to_degrees(),
+            h.geometry.radius_m
+        )),
+        None => prov.push(format!(
+            "id: filtered angles enter the dynamics; RNEA with gravity {:?} m/s², lever reaction on the hands at \
+             the model's grip frames (sensor-to-grip {:?} m in the lever frame, left sensor frame {})",
+            <[f64; 3]>::from(model.gravity()),
+            cfg.sensor_to_grip_m,
+            cfg.left_sensor_frame.as_str()
+        )),
+    }
     if sources.iter().any(|(_, s)| *s == Source::Measured) {
         prov.push(format!(
             "id: lever sensor zero offset subtracted: force {:?} N, moment {:?} N·m (lever sensor frame)",
@@ -570,7 +728,93 @@ pub(crate) mod test_support {
 mod tests {
     use super::test_support::*;
     use super::*;
+    use crate::kinetics::handrim_load::HubAxes;
     use std::f64::consts::PI;
+
+    /// A right SmartWheel's reading (BackwardUpLateral: hub x = −X, y = Y, z = Z, chair =
+    /// world) of a world force `f` at the rim point `c` with no couple, about `hub`.
+    fn rim_reading(f: Vector3<f64>, c: Vector3<f64>, hub: Vector3<f64>) -> ([f64; 3], [f64; 3]) {
+        let m = (c - hub).cross(&f);
+        ([-f.x, f.y, f.z], [-m.x, m.y, m.z])
+    }
+
+    fn rim_input(n: usize, f: [f64; 3], m: [f64; 3], hub: Vector3<f64>, hand: [f64; 3], r: f64) -> HandrimInput {
+        HandrimInput {
+            side: Side::Right,
+            force_hub: vec![f; n],
+            moment_hub: vec![m; n],
+            hub: vec![hub.into(); n],
+            axes: vec![Matrix3::identity(); n],
+            hand: vec![hand; n],
+            geometry: RimGeometry { radius_m: r, hub_axes: HubAxes::BackwardUpLateral, hub_angle_rad: 0.0 },
+        }
+    }
+
+    #[test]
+    fn handrim_load_at_the_grip_gives_the_lever_arm_torque() {
+        // Pendulums hanging still (q = 0): the right grip at (0, −l, 0.2), the top of a rim of
+        // radius R centred below it. A force F = (30, −10, 0) N of the hand on the rim: the load
+        // on the hand is −F at the grip, τ = ẑ·((grip − pivot) × F) = F_x·l = 9 N·m (gravity
+        // gives no torque at q = 0). The left hand gets the mirror image: the same 9 N·m.
+        let (m, l, r) = (1.0, 0.3, 0.27);
+        let model = two_pendulums(m, l);
+        let q = q_series(50, 100.0, |_| [0.0, 0.0]);
+        let grip = Vector3::new(0.0, -l, 0.2);
+        let hub = grip - Vector3::new(0.0, r, 0.0);
+        let f = Vector3::new(30.0, -10.0, 0.0);
+        let (fh, mh) = rim_reading(f, grip, hub);
+        // The hand marker 5 cm out and 3 cm lateral of the rim point; then no marker (the
+        // model's grip point is projected instead).
+        for hand in [[0.0, -l + 0.05, 0.23], [f64::NAN; 3]] {
+            let input = rim_input(50, fh, mh, hub, hand, r);
+            let (out, report) =
+                inverse_dynamics_with(&model, &q, LoadInput::Handrim(&input), &IdConfig::default()).unwrap();
+            for t in col(&out, "tau.j_r").iter().chain(col(&out, "tau.j_l").iter()) {
+                assert!((t - 9.0).abs() < 1e-9, "{t}");
+            }
+            assert!(report["load"]["right"]["source"].as_str().unwrap().contains("SmartWheel"));
+            assert!(report["load"]["left"]["source"].as_str().unwrap().contains("mirror"));
+            let Samples::Point(p) = &out.channel("hand_point_r").unwrap().samples else { panic!() };
+            assert!((Vector3::from(p[10]) - grip).norm() < 1e-12);
+            let Samples::Point(hf) = &out.channel("hand_force_r").unwrap().samples else { panic!() };
+            assert!((Vector3::from(hf[10]) - f).norm() < 1e-9);
+        }
+        // unmeasured_side = "none": the left arm carries nothing.
+        let input = rim_input(50, fh, mh, hub, [f64::NAN; 3], r);
+        let cfg = IdConfig { unmeasured_side: UnmeasuredSide::NoLoad, ..IdConfig::default() };
+        let (out, _) = inverse_dynamics_with(&model, &q, LoadInput::Handrim(&input), &cfg).unwrap();
+        assert!(col(&out, "tau.j_l").iter().all(|t| t.abs() < 1e-12));
+        // Wrong lengths are an error naming the channel.
+        let short = HandrimInput { hub: vec![hub.into(); 3], ..input };
+        let e = inverse_dynamics_with(&model, &q, LoadInput::Handrim(&short), &cfg).unwrap_err();
+        assert!(e.to_string().contains("axle has 3 entries"), "{e}");
+    }
+
+    #[test]
+    fn handrim_contact_away_from_the_grip_is_moved_to_it() {
+        // The contact at 60° on a rim centred 0.1 m in front of the pivot; the hand marker on the
+        // rim there. τ = ẑ·((c − pivot) × F) + ẑ·M_c (M_c = 0): the moment transfer to the grip
+        // must not change it.
+        let (m, l, r) = (1.0, 0.3, 0.27);
+        let model = two_pendulums(m, l);
+        let q = q_series(20, 100.0, |_| [0.0, 0.0]);
+        let pivot = Vector3::new(0.0, 0.0, 0.2);
+        let hub = Vector3::new(0.1, -0.5, 0.2);
+        let a = 60f64.to_radians();
+        let c = hub + Vector3::new(r * a.cos(), r * a.sin(), 0.0);
+        let f = Vector3::new(25.0, -40.0, 6.0);
+        let (fh, mh) = rim_reading(f, c, hub);
+        let input = rim_input(20, fh, mh, hub, c.into(), r);
+        let (out, _) = inverse_dynamics_with(&model, &q, LoadInput::Handrim(&input), &IdConfig::default()).unwrap();
+        let want = (c - pivot).cross(&f).z;
+        for t in col(&out, "tau.j_r") {
+            assert!((t - want).abs() < 1e-9, "{t} vs {want}");
+        }
+        // The output moment is about the grip point: M_g = (c − grip) × F.
+        let grip = Vector3::new(0.0, -l, 0.2);
+        let Samples::Point(hm) = &out.channel("hand_moment_r").unwrap().samples else { panic!() };
+        assert!((Vector3::from(hm[5]) - (c - grip).cross(&f)).norm() < 1e-9);
+    }
 
     #[test]
     fn pendulums_match_their_equation_of_motion() {

@@ -5,12 +5,18 @@
 //! * [`lever_load`]: the lever sensor's force and moment (lever sensor frame, about the sensor
 //!   origin) turned into the load the hand applies to the handle in world (ISB) axes, with the
 //!   moment about the grip point; and its mirror image for the other hand.
+//! * [`handrim_load`]: an instrumented wheel's (SmartWheel) hub load turned into the load the
+//!   hand applies at its contact point on the rim, world axes (`[id.handrim]`).
 //! * [`inverse_dynamics`]: joint torques of a trial by RNEA with those hand loads (`[id]`).
+//! * [`energy_balance`]: per window, the work of an arm's joints, the change of the arm's
+//!   mechanical energy, and the work done on a wheel (∫ Mz ω dt).
 //! * [`envelopes`]: per-cycle torque ranges, their summary (the paper's Table 1) and the
 //!   optimizer's joint-torque limits (`[envelopes]`).
 
 pub mod derivatives;
+pub mod energy_balance;
 pub mod envelopes;
+pub mod handrim_load;
 pub mod inverse_dynamics;
 pub mod lever_load;
 
@@ -36,6 +42,10 @@ pub enum KineticsError {
     TimeBases { loads: (usize, f64, f64), angles: (usize, f64, f64) },
     #[error("the trial has hand forces but no force_side, and the force file names no side")]
     NoForceSide,
+    #[error("the model has no frame {0} on a moving arm (energy balance)")]
+    NoArmFrame(String),
+    #[error("handrim input: {what} has {len} entries for {frames} frames")]
+    HandrimLength { what: &'static str, len: usize, frames: usize },
     #[error("the model has no frame {frame} to apply the {} hand's load at", side.name())]
     NoGripFrame { frame: String, side: Side },
     #[error(transparent)]

@@ -4,7 +4,12 @@
 //! Inputs: the subject's model (derived/<s>/model/model.urdf, ISB gravity), the trial's joint
 //! angles (derived/<s>/ik/<trial>.parquet) and, when the trial has a force file and
 //! `[id] external_load = "measured"`, its preprocess output (derived/<s>/preprocess/<trial>.parquet:
-//! `force`, `moment`, `lever_angle` on the marker time base after sync). The trial is read and
+//! `force`, `moment`, `lever_angle` on the marker time base after sync). For a handrim trial
+//! (`interface = "handrim"`) the same preprocess file holds the SmartWheel's `force` and `moment`
+//! (hub frame, synced) and the markers (lab frame): [`handrim_input`] takes the axle and hand
+//! markers of `[id.handrim]` and, with `[ik] frame = "thorax"`, moves them (and the chair axes)
+//! into the per-frame thorax frame the angles are in ([`crate::ik::thorax::thorax_poses`]); the
+//! domain ([`crate::kinetics::inverse_dynamics::inverse_dynamics_with`]) does the rest. The trial is read and
 //! solved in chunks of [`CHUNK_ROWS`] rows with [`PAD_S`] margins (bounded memory), reading only
 //! the channels it uses.
 //!
@@ -18,10 +23,16 @@ use super::outputs::{
 };
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError, TrialContext};
 use crate::config::Trial;
-use crate::kinetics::inverse_dynamics::{ExternalLoad, IdConfig, inverse_dynamics, minmax};
+use crate::ik::config::IkFrame;
+use crate::kinetics::KineticsError;
+use crate::kinetics::handrim_load::{HandrimConfig, chair_axes};
+use crate::kinetics::inverse_dynamics::{
+    ExternalLoad, HandrimInput, IdConfig, LoadInput, inverse_dynamics, inverse_dynamics_with, minmax,
+};
 use crate::model::Model;
-use crate::series::{Channel, Samples, TimeSeries};
-use crate::types::Side;
+use crate::series::{Channel, Samples, TimeSeries, marker_label};
+use crate::types::{Interface, Side};
+use nalgebra::{Matrix3, Vector3};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -37,7 +48,7 @@ impl Stage for IdStage {
         STAGE
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[preprocess::STAGE, model::STAGE, ik::STAGE]
@@ -55,9 +66,15 @@ impl Stage for IdStage {
             if uses_loads(t, cfg) {
                 inputs.push(preprocess::series(ctx, &t.name));
             }
-            trials.push(json!({"name": t.name, "force_side": t.force_side, "forces": t.forces.is_some()}));
+            trials.push(json!({
+                "name": t.name, "force_side": t.force_side, "forces": t.forces.is_some(), "interface": t.interface,
+            }));
         }
-        Ok(Plan { inputs, config: json!({"id": cfg, "trials": trials}) })
+        let ik = &ctx.cfg.ik;
+        Ok(Plan {
+            inputs,
+            config: json!({"id": cfg, "trials": trials, "ik_frame": ik.frame, "thorax_markers": ik.thorax_markers}),
+        })
     }
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let cfg = &ctx.cfg.id;
@@ -68,7 +85,11 @@ impl Stage for IdStage {
             let tmp = out.reserve(torques(ctx, &t.name))?;
             let meta = [("id.subject", ctx.subject.id.as_str()), ("id.trial", t.name.as_str())];
             let angles = inputs.path(ik::angles(ctx, &t.name))?;
-            let mut r = inverse_dynamics_file(&model, &angles, loads.as_deref(), t.force_side, cfg, &meta, &tmp)
+            let kind = match t.interface {
+                Interface::Lever => LoadKind::Lever,
+                Interface::Handrim => LoadKind::Handrim(thorax_markers(ctx)),
+            };
+            let mut r = inverse_dynamics_file(&model, &angles, loads.as_deref(), kind, t.force_side, cfg, &meta, &tmp)
                 .in_trial(&t.name)?;
             r["subject"] = json!(ctx.subject.id);
             r["trial"] = json!(t.name);
@@ -78,6 +99,172 @@ impl Stage for IdStage {
             out.write_json(report(ctx, &t.name), &r)?;
         }
         Ok(format!("{trials} trials, {frames} frames, {nan} with NaN torques"))
+    }
+}
+
+/// The thorax landmarks of `[ik]` when the angles are in the thorax frame, else None.
+fn thorax_markers(ctx: &StageCtx) -> Option<[String; 4]> {
+    (ctx.cfg.ik.frame == IkFrame::Thorax).then(|| ctx.cfg.ik.thorax_markers.clone())
+}
+
+/// What the trial's force file is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoadKind {
+    /// A lever sensor (`force`, `moment`, `lever_angle`).
+    Lever,
+    /// A SmartWheel (`force`, `moment` in the hub frame) with the markers; the thorax landmarks
+    /// (IJ, PX, C7, T8 labels) when the angles are in the thorax frame.
+    Handrim(Option<[String; 4]>),
+}
+
+/// The channel of `header` standing for marker `label` (exactly, or `Subject:label`).
+fn marker_channel(header: &TimeSeries, label: &str) -> Option<String> {
+    let is_point = |c: &&Channel| matches!(c.samples, Samples::Point(_));
+    let chans = || header.channels.iter().filter(is_point);
+    chans()
+        .find(|c| c.name == label)
+        .or_else(|| chans().find(|c| marker_label(&c.name) == label))
+        .map(|c| c.name.clone())
+}
+
+/// The preprocess channels a handrim trial needs: (force, moment, axle r/l, hand, thorax x4).
+struct HandrimChannels {
+    axle: [Option<String>; 2],
+    hand: Option<String>,
+    thorax: Option<[String; 4]>,
+}
+
+impl HandrimChannels {
+    fn resolve(
+        header: &TimeSeries,
+        side: Side,
+        cfg: &HandrimConfig,
+        thorax: &Option<[String; 4]>,
+    ) -> Result<Self, StageError> {
+        let need = |label: &str, what: &'static str| {
+            marker_channel(header, label).ok_or_else(|| KineticsError::NoChannel { what, name: label.to_string() })
+        };
+        let mut axle = [None, None];
+        for (k, s) in [Side::Right, Side::Left].into_iter().enumerate() {
+            if let Some(l) = cfg.axle_marker(s) {
+                axle[k] = Some(need(l, "id.handrim axle marker")?);
+            }
+        }
+        let hand = cfg.hand_marker(side).map(|l| need(l, "id.handrim hand marker")).transpose()?;
+        let thorax = match thorax {
+            Some(t) => {
+                let mut out = t.clone();
+                for (o, l) in out.iter_mut().zip(t) {
+                    *o = need(l, "ik.thorax_markers (handrim points into the thorax frame)")?;
+                }
+                Some(out)
+            }
+            None => None,
+        };
+        Ok(HandrimChannels { axle, hand, thorax })
+    }
+
+    fn names(&self) -> Vec<String> {
+        let mut v = vec!["force".to_string(), "moment".to_string()];
+        v.extend(self.axle.iter().flatten().cloned());
+        v.extend(self.hand.iter().cloned());
+        v.extend(self.thorax.iter().flatten().cloned());
+        v
+    }
+}
+
+/// The handrim input of one wheel from a preprocess series `pre` (SmartWheel `force`/`moment`
+/// in the hub frame, markers in the lab frame, m; channel names as resolved): the axle, chair
+/// axes and hand point per frame in the model's world. Chair axes: from both axle markers and
+/// the lab's up (+Y), else the lab axes; without an axle marker of this side, the configured
+/// axle and the world axes. `thorax` = Some: the model's world is the per-frame thorax frame
+/// (frames without one are NaN).
+fn handrim_input(
+    pre: &TimeSeries,
+    side: Side,
+    cfg: &HandrimConfig,
+    ch: &HandrimChannels,
+) -> Result<HandrimInput, StageError> {
+    let n = pre.len;
+    let pts = |name: &str, what: &'static str| -> Result<&[[f64; 3]], KineticsError> {
+        match pre.point(name) {
+            Some(v) if v.len() == n => Ok(v),
+            _ => Err(KineticsError::NoChannel { what, name: name.to_string() }),
+        }
+    };
+    let force = pts("force", "handrim loads")?.to_vec();
+    let moment = pts("moment", "handrim loads")?.to_vec();
+    let nan = [f64::NAN; 3];
+    let axle: Vec<Option<&[[f64; 3]]>> = ch
+        .axle
+        .iter()
+        .map(|a| a.as_deref().map(|a| pts(a, "id.handrim axle marker")).transpose())
+        .collect::<Result<_, _>>()?;
+    let own = axle[if side == Side::Right { 0 } else { 1 }];
+    let hand = ch.hand.as_deref().map(|h| pts(h, "id.handrim hand marker")).transpose()?;
+    let poses = match &ch.thorax {
+        Some(t) => Some(crate::ik::thorax::thorax_poses(pre, [0, 1, 2, 3].map(|k| t[k].as_str()))?),
+        None => None,
+    };
+    let nan_axes = Matrix3::from_element(f64::NAN);
+    let (mut hub, mut axes, mut hand_w) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..n {
+        let Some(own) = own else {
+            // No axle marker: the chair frame of the config, already in the model's world.
+            hub.push(cfg.axle_m(side));
+            axes.push(Matrix3::identity());
+            hand_w.push(hand.map_or(nan, |h| to_world(&poses, i, h[i])));
+            continue;
+        };
+        let c = match (axle[0], axle[1]) {
+            (Some(r), Some(l)) => {
+                chair_axes(Vector3::from(r[i]), Vector3::from(l[i]), Vector3::y()).unwrap_or(nan_axes)
+            }
+            _ => Matrix3::identity(),
+        };
+        let c = match &poses {
+            Some(p) => match p[i] {
+                Some((r, _)) => Matrix3::from_row_slice(&r.concat()).transpose() * c,
+                None => nan_axes,
+            },
+            None => c,
+        };
+        hub.push(to_world(&poses, i, own[i]));
+        axes.push(c);
+        hand_w.push(hand.map_or(nan, |h| to_world(&poses, i, h[i])));
+    }
+    Ok(HandrimInput {
+        side,
+        force_hub: force,
+        moment_hub: moment,
+        hub,
+        axes,
+        hand: hand_w,
+        geometry: cfg.geometry(side),
+    })
+}
+
+/// [`handrim_input`] of a series (the preprocess output of a handrim trial, or any series with
+/// those channels): the markers of `cfg` and the `thorax` landmarks (when the angles are in the
+/// thorax frame) resolved by label first. Errors name a missing channel.
+pub fn handrim_input_of(
+    pre: &TimeSeries,
+    side: Side,
+    cfg: &HandrimConfig,
+    thorax: Option<[String; 4]>,
+) -> Result<HandrimInput, StageError> {
+    let ch = HandrimChannels::resolve(pre, side, cfg, &thorax)?;
+    handrim_input(pre, side, cfg, &ch)
+}
+
+/// A lab point (m) in the model's world at frame `i`: itself, or its thorax-frame coordinates.
+fn to_world(poses: &Option<Vec<Option<crate::ik::thorax::Pose>>>, i: usize, p: [f64; 3]) -> [f64; 3] {
+    match poses {
+        None => p,
+        Some(v) => match v[i] {
+            Some((r, o)) => crate::ik::thorax::to_local(&r, o, p),
+            None => [f64::NAN; 3],
+        },
     }
 }
 
@@ -91,10 +278,12 @@ pub const PAD_S: f64 = 5.0;
 /// channels it uses, so memory does not grow with the trial's length. A trial shorter than one
 /// chunk is computed in one piece. `meta` entries are added to the output's metadata. Returns the
 /// report (totals over the chunks).
+#[allow(clippy::too_many_arguments)]
 pub fn inverse_dynamics_file(
     model: &Model,
     ik: &Path,
     loads: Option<&Path>,
+    kind: LoadKind,
     force_side: Option<Side>,
     cfg: &IdConfig,
     meta: &[(&str, &str)],
@@ -105,7 +294,20 @@ pub fn inverse_dynamics_file(
     let pad = (PAD_S * header.rate_hz).ceil() as usize;
     let q_names: Vec<String> = model.joint_names().map(|j| format!("q.{j}")).collect();
     let q_refs: Vec<&str> = q_names.iter().map(String::as_str).collect();
-    let load_names = ["force", "moment", "lever_angle"];
+    // The channels to read from the loads file, and for a handrim trial the resolved markers.
+    let rim = match (&kind, loads) {
+        (LoadKind::Handrim(thorax), Some(p)) => {
+            let side = force_side.ok_or(KineticsError::NoForceSide)?;
+            let h = crate::parquet_io::read_header(p)?;
+            Some((side, HandrimChannels::resolve(&h, side, &cfg.handrim, thorax)?))
+        }
+        _ => None,
+    };
+    let load_names: Vec<String> = match &rim {
+        Some((_, ch)) => ch.names(),
+        None => ["force", "moment", "lever_angle"].map(String::from).to_vec(),
+    };
+    let load_refs: Vec<&str> = load_names.iter().map(String::as_str).collect();
     let mut writer: Option<crate::parquet_io::SeriesWriter> = None;
     let mut report = serde_json::Value::Null;
     let (mut nan_total, mut start) = (0u64, 0usize);
@@ -117,10 +319,17 @@ pub fn inverse_dynamics_file(
         let b = (start + len + pad).min(n);
         let q = crate::parquet_io::read_rows_of(ik, a, b - a, Some(&q_refs))?;
         let l = match loads {
-            Some(p) => Some(crate::parquet_io::read_rows_of(p, a, b - a, Some(&load_names))?),
+            Some(p) => Some(crate::parquet_io::read_rows_of(p, a, b - a, Some(&load_refs))?),
             None => None,
         };
-        let (ts, r) = inverse_dynamics(model, &q, l.as_ref(), force_side, cfg)?;
+        let (ts, r) = match (&rim, &l) {
+            (Some((side, ch)), Some(l)) => {
+                check_time_base(l, &q)?;
+                let input = handrim_input(l, *side, &cfg.handrim, ch)?;
+                inverse_dynamics_with(model, &q, LoadInput::Handrim(&input), cfg)?
+            }
+            _ => inverse_dynamics(model, &q, l.as_ref(), force_side, cfg)?,
+        };
         let mut part = slice_series(&ts, start - a, len);
         for (k, v) in meta {
             part.meta.insert((*k).to_string(), (*v).to_string());
@@ -171,6 +380,20 @@ pub fn inverse_dynamics_file(
         }
     }
     Ok(report)
+}
+
+/// The loads on the angles' time base (the check the lever path does in the domain).
+fn check_time_base(l: &TimeSeries, q: &TimeSeries) -> Result<(), KineticsError> {
+    let rate = q.rate_hz;
+    let same_rate = (l.rate_hz - rate).abs() <= 1e-9 * rate.abs().max(1.0);
+    let same_start = (l.start_s - q.start_s).abs() <= 0.5 / rate.abs().max(1e-9);
+    if l.len != q.len || !same_rate || !same_start {
+        return Err(KineticsError::TimeBases {
+            loads: (l.len, l.rate_hz, l.start_s),
+            angles: (q.len, rate, q.start_s),
+        });
+    }
+    Ok(())
 }
 
 /// Rows `from .. from + len` of a series (events, provenance and metadata kept).
@@ -299,7 +522,8 @@ handle_distance_m = 0.37
         crate::parquet_io::write_timeseries(&loads, &lp).unwrap();
         let cfg = IdConfig::default();
         let report =
-            inverse_dynamics_file(&model, &qp, Some(&lp), Some(Side::Right), &cfg, &[("k", "v")], &op).unwrap();
+            inverse_dynamics_file(&model, &qp, Some(&lp), LoadKind::Lever, Some(Side::Right), &cfg, &[("k", "v")], &op)
+                .unwrap();
         assert_eq!(report["chunks"], 3);
         assert_eq!(report["frames"], n);
         let chunked = crate::parquet_io::read_timeseries(&op).unwrap();

@@ -124,10 +124,10 @@ fn mean_point(ts: &TimeSeries, name: &str) -> V3 {
 }
 
 /// The model and marker placements estimated from one trial (thorax-frame markers).
-struct Calibration {
-    params: ArmModelParams,
-    offsets: MarkerOffsets,
-    notes: Vec<String>,
+pub(crate) struct Calibration {
+    pub(crate) params: ArmModelParams,
+    pub(crate) offsets: MarkerOffsets,
+    pub(crate) notes: Vec<String>,
 }
 
 fn def(name: &str, link: &str, offset: V3, weight: f64) -> MarkerDef {
@@ -136,7 +136,7 @@ fn def(name: &str, link: &str, offset: V3, weight: f64) -> MarkerDef {
 
 /// Segment lengths, shoulder centres and landmark offsets from the data (see
 /// docs/ik_marker_mapping.md, "Calibration").
-fn calibrate(ts: &TimeSeries) -> Calibration {
+pub(crate) fn calibrate(ts: &TimeSeries) -> Calibration {
     // Height and mass only scale inertia (IK does not use it) and the defaults of markers that
     // fei-nta does not have; every placement used below is measured.
     let mut p = ArmModelParams::new(Sex::Male, 1.75, 70.0);
@@ -258,7 +258,7 @@ fn calibrate(ts: &TimeSeries) -> Calibration {
 }
 
 /// The model with the marker sidecar written by the model builder.
-fn build_model(c: &Calibration) -> Model {
+pub(crate) fn build_model(c: &Calibration) -> Model {
     let urdf = arms_urdf(&c.params).unwrap();
     let mut model = propel::model::urdf::load_str(&urdf, "fei-nta.urdf").unwrap();
     let toml = arms_markers_toml(&c.params, &c.offsets).unwrap();
@@ -267,14 +267,14 @@ fn build_model(c: &Calibration) -> Model {
     model
 }
 
-struct Pass {
-    totals: IkTotals,
-    out: TimeSeries,
-    map: Vec<Option<usize>>,
-    chains: Vec<String>,
+pub(crate) struct Pass {
+    pub(crate) totals: IkTotals,
+    pub(crate) out: TimeSeries,
+    pub(crate) map: Vec<Option<usize>>,
+    pub(crate) chains: Vec<String>,
 }
 
-fn run_pass(model: &Model, ts: &TimeSeries) -> Pass {
+pub(crate) fn run_pass(model: &Model, ts: &TimeSeries) -> Pass {
     let map = map_markers(model, ts, &aliases());
     let mut solver = IkSolver::new(model, IkOptions::default());
     let mut totals = IkTotals::default();
@@ -285,7 +285,12 @@ fn run_pass(model: &Model, ts: &TimeSeries) -> Pass {
 
 /// Cluster offsets in the humerus frames of a landmark-only IK (per-coordinate median over the
 /// frames where that humerus has a pose and the marker is present), with a line per marker.
-fn cluster_offsets(model: &Model, ts: &TimeSeries, pass: &Pass, weight: f64) -> (Vec<MarkerDef>, Vec<String>) {
+pub(crate) fn cluster_offsets(
+    model: &Model,
+    ts: &TimeSeries,
+    pass: &Pass,
+    weight: f64,
+) -> (Vec<MarkerDef>, Vec<String>) {
     let mut data = propel::dynamics::Data::new(model);
     let mut per: BTreeMap<String, Vec<V3>> = BTreeMap::new();
     let mut spread = Vec::new();

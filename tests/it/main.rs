@@ -5,6 +5,7 @@ mod alloc_count;
 mod conformance;
 mod cycles_stage;
 mod dynamics_reference;
+mod handrim_id;
 mod id_stage;
 mod ik;
 mod ik_real;
