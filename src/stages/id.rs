@@ -507,6 +507,71 @@ handle_distance_m = 0.37
         std::fs::remove_dir_all(&dir).ok();
     }
 
+    /// A handrim trial through plan/run: the SmartWheel reading of a known rim force at the top
+    /// of a rim below the right pendulum's grip (axle markers RW/LW, hand marker R3M, lab frame).
+    #[test]
+    fn stage_runs_a_handrim_trial() {
+        let dir = std::env::temp_dir().join(format!("propel_id_stage_rim_{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = r#"
+[[subject]]
+id = "S10"
+sex = "male"
+height_m = 1.80
+mass_kg = 75.0
+handle_distance_m = 0.37
+
+  [[subject.trial]]
+  name = "rim"
+  kind = "propulsion"
+  interface = "handrim"
+  markers = "raw/S10/rim.trc"
+  forces = "raw/S10/SW.csv"
+  force_side = "right"
+"#;
+        let cfg = crate::config::Config::from_str_at(text, &dir.join("pipeline.toml"), &dir).unwrap();
+        let ctx = StageCtx::new(&cfg, &cfg.subjects[0]);
+        let urdf = model::urdf(&ctx);
+        std::fs::create_dir_all(urdf.parent().unwrap()).unwrap();
+        let (l, r) = (0.3, cfg.id.handrim.rim_radius_m);
+        std::fs::write(&urdf, two_pendulums_urdf(1.0, l)).unwrap();
+        let p = ik::angles(&ctx, "rim");
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        let n = 60;
+        crate::parquet_io::write_timeseries(&q_series(n, 100.0, |_| [0.0, 0.0]), &p).unwrap();
+        // Preprocess output: markers (m, lab) and the hub-frame load (right wheel: hub x = −X).
+        let mut pre = TimeSeries::new("trial", 100.0, 0.0, n);
+        let hub = [0.0, -l - r, 0.2];
+        let pt = |name: &str, v: [f64; 3], kind| Channel::point(name, kind, "m", "m", vec![v; n]);
+        pre.push(pt("S10:RW", hub, ChannelKind::Marker));
+        pre.push(pt("S10:LW", [0.0, -l - r, -0.2], ChannelKind::Marker));
+        pre.push(pt("S10:R3M", [0.0, -l + 0.05, 0.23], ChannelKind::Marker));
+        pre.push(Channel::point("force", ChannelKind::Force, "N", "N", vec![[-30.0, -10.0, 0.0]; n]));
+        pre.push(Channel::point("moment", ChannelKind::Moment, "N·m", "N·m", vec![[0.0, 0.0, -30.0 * r]; n]));
+        let pp = preprocess::series(&ctx, "rim");
+        std::fs::create_dir_all(pp.parent().unwrap()).unwrap();
+        crate::parquet_io::write_timeseries(&pre, &pp).unwrap();
+        let plan = IdStage.plan(&ctx).unwrap();
+        assert!(plan.inputs.contains(&pp));
+        let mut out = Outputs::default();
+        IdStage.run(&ctx, &Inputs::new(&plan), &mut out).unwrap();
+        out.commit().unwrap();
+        let ts = crate::parquet_io::read_timeseries(&torques(&ctx, "rim")).unwrap();
+        // τ = F_x · l = 9 N·m on both (the left mirrored).
+        assert!(col(&ts, "tau.j_r").iter().chain(col(&ts, "tau.j_l").iter()).all(|t| (t - 9.0).abs() < 1e-9));
+        let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(report(&ctx, "rim")).unwrap()).unwrap();
+        assert!(rep["load"]["right"]["source"].as_str().unwrap().contains("SmartWheel"), "{rep}");
+        // A configured marker that the file lacks is an error that names it.
+        let mut cfg2 = cfg.clone();
+        cfg2.id.handrim.hand_marker_r = "RXX".into();
+        let ctx2 = StageCtx::new(&cfg2, &cfg2.subjects[0]);
+        let mut out = Outputs::default();
+        let e = IdStage.run(&ctx2, &Inputs::new(&IdStage.plan(&ctx2).unwrap()), &mut out).unwrap_err();
+        assert!(e.to_string().contains("RXX"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     #[test]
     fn chunked_file_run_equals_the_whole_trial() {
         // 300 s at 120 Hz = 36000 frames: three chunks with 5 s margins vs one call on everything.
