@@ -65,8 +65,9 @@ pub struct HandrimConfig {
     pub hand_marker_r: String,
     pub hand_marker_l: String,
     /// The axle centres in the model's world (m) when there are no axle markers (defaults
-    /// [−0.05, −0.45, 0.31] / [−0.05, −0.45, −0.31]: below and a little behind IJ, the thorax
-    /// frame's origin, for `[ik] frame = "thorax"`); the chair axes are then the world axes.
+    /// [0.10, −0.72, 0.31] / [0.10, −0.72, −0.31]: in the thorax frame of `[ik] frame =
+    /// "thorax"`, origin IJ, the medians of the fei-nta day-2 trial 02 axle markers, whose trunk
+    /// leans 13° forward); the chair axes are then the world axes.
     pub axle_r_m: [f64; 3],
     pub axle_l_m: [f64; 3],
     /// Which way the right / left SmartWheel's hub axes point (see [`HubAxes`]): defaults
@@ -88,8 +89,8 @@ impl Default for HandrimConfig {
             axle_marker_l: "LW".into(),
             hand_marker_r: "R3M".into(),
             hand_marker_l: "L3M".into(),
-            axle_r_m: [-0.05, -0.45, 0.31],
-            axle_l_m: [-0.05, -0.45, -0.31],
+            axle_r_m: [0.10, -0.72, 0.31],
+            axle_l_m: [0.10, -0.72, -0.31],
             hub_axes_r: HubAxes::BackwardUpLateral,
             hub_axes_l: HubAxes::ForwardUpLateral,
             hub_angle_deg_r: 0.0,

@@ -280,6 +280,10 @@ fn fei_nta_trial_02_handrim_energy_balance() {
         inputs.push(input);
     }
     let input = &inputs[0];
+    for (inp, name) in inputs.iter().zip(["RW", "LW"]) {
+        let m = |k: usize| median(inp.hub.iter().map(|p| p[k]).collect());
+        eprintln!("{name} in the thorax frame (median): [{:.3}, {:.3}, {:.3}] m", m(0), m(1), m(2));
+    }
 
     // Inverse dynamics with the right SmartWheel's load (left hand: mirrored, as configured).
     let (id, report) = inverse_dynamics_with(&model, &q, LoadInput::Handrim(input), &cfg).unwrap();
