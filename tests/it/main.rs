@@ -6,6 +6,7 @@ mod conformance;
 mod cycles_stage;
 mod dynamics_reference;
 mod examples;
+mod handrim_id;
 mod id_stage;
 mod ik;
 mod ik_real;
