@@ -233,6 +233,11 @@ pub struct Trial {
     /// Source axes of the marker file (overrides `[ingest] axes`).
     #[serde(default)]
     pub axes: Option<Axes>,
+    /// Recording labels of this trial's markers where they differ from `[ik] marker_labels`
+    /// (model marker name -> label, merged over the project's map; used by the model and ik
+    /// stages). Default: none.
+    #[serde(default)]
+    pub marker_labels: std::collections::BTreeMap<String, String>,
 }
 
 impl Config {
@@ -269,6 +274,14 @@ impl Config {
         self.resolve(&self.project.reports_dir)
     }
 
+    /// The marker map of a trial (model marker name -> recording label): `[ik] marker_labels`
+    /// with the trial's `marker_labels` over it.
+    pub fn marker_labels(&self, trial: &Trial) -> std::collections::BTreeMap<String, String> {
+        let mut m = self.ik.marker_labels.clone();
+        m.extend(trial.marker_labels.iter().map(|(k, v)| (k.clone(), v.clone())));
+        m
+    }
+
     pub fn subject(&self, id: &str) -> Option<&Subject> {
         self.subjects.iter().find(|s| s.id == id)
     }
@@ -290,6 +303,28 @@ impl Config {
             key,
             message,
         };
+        // Marker maps use the model's names (and the configured cluster markers) as keys.
+        let mut known = crate::anthro::arm_urdf::known_marker_names();
+        known.extend(self.model.clusters.values().flatten().cloned());
+        let check_labels = |key: &str, m: &std::collections::BTreeMap<String, String>| -> Result<(), ConfigError> {
+            for (name, label) in m {
+                if !known.contains(name) {
+                    return Err(err(
+                        format!("{key}.{name}"),
+                        name,
+                        format!(
+                            "{name} is not a model marker (keys are the model's names: IJ, PX, C7, T8, RAC, RLE, RME, \
+                             RRS, RUS, RM2, RM3, RM5, RUA1..3, RFA1..3 and the L.. ones, or a [model.clusters] marker)"
+                        ),
+                    ));
+                }
+                if label.is_empty() {
+                    return Err(err(format!("{key}.{name}"), name, "the recording label is empty".into()));
+                }
+            }
+            Ok(())
+        };
+        check_labels("ik.marker_labels", &self.ik.marker_labels)?;
         let mut ids = std::collections::BTreeSet::new();
         for (i, s) in self.subjects.iter().enumerate() {
             let k = |f: &str| format!("subject[{i}].{f}");
@@ -333,6 +368,7 @@ impl Config {
                 if t.markers.is_none() && t.forces.is_none() {
                     return Err(err(tk("markers"), &tn, "a trial needs a marker file, a force file or both".into()));
                 }
+                check_labels(&tk("marker_labels"), &t.marker_labels)?;
                 if t.sync_offset_s.is_some() && t.sync_event.is_some() {
                     return Err(err(
                         tk("sync_event"),
@@ -356,8 +392,49 @@ impl Config {
         ] {
             r.map_err(|e| self.invalid(text, e))?;
         }
+        self.check_calibration(text)?;
         if self.ingest.smartwheel_rate_hz.is_nan() || self.ingest.smartwheel_rate_hz <= 0.0 {
             return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// The `[model]` calibration against `[ik]` and the subjects: functional calibration fits
+    /// in the thorax frame; a static calibration needs a static trial; a calibration trial must
+    /// be a propulsion trial with markers of every subject that has marker trials.
+    fn check_calibration(&self, text: &str) -> Result<(), ConfigError> {
+        use crate::anthro::CalibrationMode;
+        use crate::ik::IkFrame;
+        let invalid = |key: &str, message: String| self.invalid(text, SettingError::new(key, message));
+        let mc = &self.model;
+        if mc.calibration == CalibrationMode::Functional && self.ik.frame != IkFrame::Thorax {
+            return Err(invalid(
+                "model.calibration",
+                "\"functional\" calibrates the model in the thorax frame built per frame from the trunk \
+                 landmarks: set [ik] frame = \"thorax\" (and [ik] thorax_markers if yours are not IJ, PX, C7, T8)"
+                    .into(),
+            ));
+        }
+        for s in &self.subjects {
+            if mc.calibration == CalibrationMode::Static
+                && !s.trials.iter().any(|t| t.kind == TrialKind::Static && t.markers.is_some())
+            {
+                return Err(invalid(
+                    "model.calibration",
+                    format!("\"static\": subject {} has no static trial with a marker file", s.id),
+                ));
+            }
+            if let Some(name) = &mc.calibration_trial
+                && s.marker_trials().next().is_some()
+                && !s.marker_trials().any(|t| &t.name == name)
+            {
+                return Err(invalid(
+                    "model.calibration_trial",
+                    format!("subject {} has no propulsion trial {name:?} with a marker file", s.id),
+                ));
+            }
         }
         Ok(())
     }
@@ -467,5 +544,50 @@ handle_distance_m = 0.375
         let bad = OK.replace("height_m = 1.71", "height_m = 171");
         let e = parse(&bad).unwrap_err().to_string();
         assert!(e.contains("subject[0].height_m") && e.contains("line 8"), "{e}");
+    }
+
+    #[test]
+    fn marker_maps_merge_per_trial_and_use_model_names() {
+        let t = OK
+            .replace("[preprocess]", "[ik]\nmarker_labels = { RM3 = \"R3M\", RM5 = \"R5M\" }\n\n[preprocess]")
+            .replace("  name = \"p1\"", "  name = \"p1\"\n  marker_labels = { RM3 = \"R_3M\", IJ = \"STRN\" }");
+        let c = parse(&t).unwrap();
+        let m = c.marker_labels(&c.subjects[0].trials[0]);
+        assert_eq!((m["RM3"].as_str(), m["RM5"].as_str(), m["IJ"].as_str()), ("R_3M", "R5M", "STRN"));
+        // A key that is not a model marker (the map written the wrong way round) names the key.
+        let bad = t.replace("RM5 = \"R5M\"", "R5M = \"RM5\"");
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("ik.marker_labels.R5M") && e.contains("not a model marker"), "{e}");
+        let bad = t.replace("IJ = \"STRN\"", "STRN = \"IJ\"");
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("subject[0].trial[0].marker_labels.STRN"), "{e}");
+        // Cluster markers of [model.clusters] are model names too.
+        let ok = bad.replace("[preprocess]", "[model.clusters]\nhumerus_r = [\"STRN\"]\n\n[preprocess]");
+        assert!(parse(&ok).is_ok());
+    }
+
+    #[test]
+    fn functional_calibration_needs_the_thorax_frame_and_its_trial() {
+        let f = OK.replace("[preprocess]", "[model]\ncalibration = \"functional\"\n\n[preprocess]");
+        let e = parse(&f).unwrap_err().to_string();
+        assert!(e.contains("model.calibration") && e.contains("[ik] frame = \"thorax\""), "{e}");
+        let f = f.replace("[preprocess]", "[ik]\nframe = \"thorax\"\n\n[preprocess]");
+        assert!(parse(&f).is_ok());
+        let t = f.replace("calibration = \"functional\"", "calibration = \"functional\"\ncalibration_trial = \"p9\"");
+        let e = parse(&t).unwrap_err().to_string();
+        assert!(e.contains("model.calibration_trial") && e.contains("\"p9\""), "{e}");
+        assert!(parse(&t.replace("\"p9\"", "\"p1\"")).is_ok());
+        // "static" needs a static trial.
+        let s = OK.replace("[preprocess]", "[model]\ncalibration = \"static\"\n\n[preprocess]");
+        let e = parse(&s).unwrap_err().to_string();
+        assert!(e.contains("model.calibration") && e.contains("no static trial"), "{e}");
+        let e = parse(&OK.replace("[preprocess]", "[model]\ncalibration = \"guess\"\n\n[preprocess]"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("guess"), "{e}");
+        let e = parse(&OK.replace("[preprocess]", "[model.clusters]\nhumerus = [\"RAS\"]\n\n[preprocess]"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("model.clusters.humerus"), "{e}");
     }
 }

@@ -4,6 +4,7 @@
 pub mod anthro;
 pub mod atomic;
 pub mod bench;
+pub mod calibration;
 pub mod cli;
 pub mod config;
 pub mod cycles;

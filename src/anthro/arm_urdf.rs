@@ -508,6 +508,21 @@ pub fn marker_set() -> Vec<(String, String)> {
     v
 }
 
+/// Per-side markers the model knows but does not place by default (not in [`marker_set`]): the
+/// 3rd metacarpal head `M3` (on `hand`, at the grip point). Functional calibration
+/// (`crate::calibration`) places it when the recording has it.
+pub const OPTIONAL_SIDE_MARKERS: [(&str, &str); 1] = [("M3", "hand")];
+
+/// Every model marker name a marker map may use: [`marker_set`] plus
+/// [`OPTIONAL_SIDE_MARKERS`] with both side prefixes.
+pub fn known_marker_names() -> Vec<String> {
+    let mut v: Vec<String> = marker_set().into_iter().map(|(n, _)| n).collect();
+    for side in [Side::Right, Side::Left] {
+        v.extend(OPTIONAL_SIDE_MARKERS.iter().map(|(m, _)| format!("{}{m}", side.prefix())));
+    }
+    v
+}
+
 /// Whether a marker (with or without side prefix) is a cluster marker (UA*, FA*).
 pub fn is_cluster(name: &str) -> bool {
     let base = name.strip_prefix('R').or_else(|| name.strip_prefix('L')).unwrap_or(name);

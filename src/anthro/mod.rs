@@ -23,4 +23,4 @@ pub use arm_urdf::{ArmModelParams, MarkerDef, MarkerOffsets, arms_markers_toml, 
 pub use deleva::{Segment, SegmentParams, segment};
 pub use error::AnthroError;
 pub use static_refine::refine;
-pub use subject_model::ModelConfig;
+pub use subject_model::{CalibrationMode, ModelConfig};

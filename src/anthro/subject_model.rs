@@ -65,6 +65,32 @@ pub struct ModelConfig {
     /// A static marker moving more than this (RMS distance from its mean, m) is
     /// reported in the notes (default 0.01).
     pub static_max_spread_m: f64,
+    /// How the model is sized from the subject's data (default "auto"): "static" (the static
+    /// trial, required), "functional" (no static trial: joint centres, breadths and cluster
+    /// offsets from propulsion trials in the thorax frame, `crate::calibration`; needs
+    /// `[ik] frame = "thorax"`), "none" (de Leva lengths and default placements), "auto" (the
+    /// static trial when there is one, else functional when `[ik] frame = "thorax"` and a
+    /// propulsion trial has the landmarks, else none).
+    pub calibration: CalibrationMode,
+    /// The propulsion trial functional calibration uses (default: none = all the subject's
+    /// propulsion trials with markers, pooled).
+    pub calibration_trial: Option<String>,
+    /// Cluster markers the model does not know, by the link they ride on (`[model.clusters]
+    /// humerus_r = ["RAS", "RPS", "RAI", "RPI"]`; names as in the recording unless mapped by
+    /// `[ik] marker_labels`). Functional calibration places them from a first IK pass on the
+    /// bony landmarks. Default: none.
+    pub clusters: BTreeMap<String, Vec<String>>,
+}
+
+/// `[model] calibration`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationMode {
+    #[default]
+    Auto,
+    Static,
+    Functional,
+    None,
 }
 
 impl Default for ModelConfig {
@@ -82,6 +108,9 @@ impl Default for ModelConfig {
             thorax_position_m: [0.0; 3],
             thorax_rpy_rad: [0.0; 3],
             static_max_spread_m: 0.01,
+            calibration: CalibrationMode::Auto,
+            calibration_trial: None,
+            clusters: BTreeMap::new(),
         }
     }
 }
@@ -113,6 +142,45 @@ impl ModelConfig {
             }
         }
         chk("static_max_spread_m", self.static_max_spread_m, 0.0, 1e3)?;
+        if self.calibration == CalibrationMode::Static && !self.use_static_trial {
+            return Err(SettingError::new(
+                "model.calibration",
+                "\"static\" contradicts use_static_trial = false (choose one)",
+            ));
+        }
+        if let Some(t) = &self.calibration_trial
+            && t.is_empty()
+        {
+            return Err(SettingError::new("model.calibration_trial", "must name a propulsion trial"));
+        }
+        let links = arm_urdf::link_names();
+        let known = arm_urdf::known_marker_names();
+        let mut seen = std::collections::BTreeSet::new();
+        for (link, names) in &self.clusters {
+            let key = format!("model.clusters.{link}");
+            if link == "world" || !links.contains(link) {
+                return Err(SettingError::new(
+                    key,
+                    format!("no link {link:?} in the arm model (e.g. humerus_r, radius_l, hand_r)"),
+                ));
+            }
+            for n in names {
+                if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+                    return Err(SettingError::new(key, format!("marker {n:?}: names use only A-Z a-z 0-9 _ -")));
+                }
+                if known.contains(n) {
+                    return Err(SettingError::new(
+                        key,
+                        format!(
+                            "{n} is one of the model's own markers (placed by the model); list only markers it does not know"
+                        ),
+                    ));
+                }
+                if !seen.insert(n.clone()) {
+                    return Err(SettingError::new(key, format!("marker {n} is listed twice")));
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -215,6 +283,33 @@ pub struct BuiltModel {
     pub summary: String,
 }
 
+/// A model sized by functional calibration (`crate::calibration`), handed to
+/// [`build_model_from`]: the parameters and placements it estimated, every estimate with its
+/// source and spread (`estimates`, JSON, goes into the report as `calibration`), and notes.
+#[derive(Debug, Clone)]
+pub struct Calibrated {
+    /// Trials the calibration used.
+    pub trials: Vec<String>,
+    pub params: ArmModelParams,
+    pub offsets: MarkerOffsets,
+    /// Per marker name: where its placement came from.
+    pub marker_sources: BTreeMap<String, String>,
+    pub estimates: serde_json::Value,
+    pub notes: Vec<String>,
+    /// The model's world (the `frame` of the series the calibration fitted: the thorax frame).
+    pub world_frame: String,
+}
+
+/// What the model is refined from.
+pub enum Refinement<'a> {
+    /// Nothing: de Leva lengths and default placements; the reason goes into the notes.
+    None(String),
+    /// The static trial: its name, marker means and frame count.
+    Static { trial: &'a str, means: &'a BTreeMap<String, MarkerMean>, rows: usize },
+    /// Functional calibration.
+    Functional(Calibrated),
+}
+
 /// Builds the model of a subject from its config and (optionally) the static trial's
 /// marker means; pure (no I/O), so it is tested directly.
 pub fn build_model(
@@ -222,12 +317,30 @@ pub fn build_model(
     mc: &ModelConfig,
     static_info: Option<(&str, &BTreeMap<String, MarkerMean>, usize)>,
 ) -> Result<BuiltModel, AnthroError> {
+    let r = match static_info {
+        Some((trial, means, rows)) => Refinement::Static { trial, means, rows },
+        None => Refinement::None(if mc.use_static_trial {
+            "no static trial with markers: de Leva lengths, configured thorax pose, default marker placements".into()
+        } else {
+            "static trial not used (model.use_static_trial = false): de Leva lengths, default marker placements".into()
+        }),
+    };
+    build_model_from(body, mc, r)
+}
+
+/// Builds the model of a subject from its config and a [`Refinement`]; pure (no I/O).
+pub fn build_model_from(body: &Body, mc: &ModelConfig, refinement: Refinement) -> Result<BuiltModel, AnthroError> {
     mc.validate()?;
     let start = initial_params(body, mc);
     start.validate()?;
     let mut notes: Vec<String> = Vec::new();
-    let (params, offsets) = match static_info {
-        Some((trial, means, rows)) => {
+    let mut static_info: Option<(&str, &BTreeMap<String, MarkerMean>, usize)> = None;
+    let mut calibration: Option<serde_json::Value> = None;
+    let mut world_frame = crate::series::ISB_FRAME.to_string();
+    let mut marker_sources: BTreeMap<String, String> = BTreeMap::new();
+    let (params, offsets, refined_by) = match refinement {
+        Refinement::Static { trial, means, rows } => {
+            static_info = Some((trial, means, rows));
             let markers: StaticMarkers = means.iter().map(|(n, m)| (n.clone(), m.mean)).collect();
             for (n, m) in means {
                 if m.spread_m > mc.static_max_spread_m {
@@ -241,17 +354,19 @@ pub fn build_model(
             notes.push(format!("static trial {trial}: {rows} frames, {} markers present", means.len()));
             let (p, o, n) = static_refine::refine(&markers, &start)?;
             notes.extend(n);
-            (p, o)
+            (p, o, "static trial".to_string())
         }
-        None => {
-            notes.push(if mc.use_static_trial {
-                "no static trial with markers: de Leva lengths, configured thorax pose, default marker placements"
-                    .into()
-            } else {
-                "static trial not used (model.use_static_trial = false): de Leva lengths, default marker placements"
-                    .into()
-            });
-            (start.clone(), MarkerOffsets::default())
+        Refinement::Functional(c) => {
+            notes.extend(c.notes);
+            calibration = Some(json!({"method": "functional", "trials": c.trials, "estimates": c.estimates}));
+            marker_sources = c.marker_sources;
+            world_frame = c.world_frame;
+            c.params.validate()?;
+            (c.params, c.offsets, format!("functional calibration on {}", c.trials.join(", ")))
+        }
+        Refinement::None(why) => {
+            notes.push(why);
+            (start.clone(), MarkerOffsets::default(), String::new())
         }
     };
     let urdf = arm_urdf::arms_urdf(&params)?;
@@ -261,7 +376,7 @@ pub fn build_model(
         if configured.is_some() {
             "config"
         } else if refined.is_some() {
-            "static trial"
+            refined_by.as_str()
         } else {
             "de Leva (scaled by height)"
         }
@@ -273,19 +388,24 @@ pub fn build_model(
         "hand": {"m": hand.length_m, "source": source(mc.hand_length_m, params.hand_length_m)},
     });
     let mut markers = serde_json::Map::new();
-    for (name, _) in arm_urdf::marker_set() {
+    let set = arm_urdf::marker_set();
+    let extra = offsets.markers.keys().filter(|n| !set.iter().any(|(s, _)| s == *n)).cloned();
+    let names: Vec<String> = set.iter().map(|(n, _)| n.clone()).chain(extra).collect();
+    for name in names {
         let (m, src) = match offsets.get(&name) {
-            Some(m) => (m.clone(), "static trial"),
+            Some(m) => (m.clone(), marker_sources.get(&name).cloned().unwrap_or_else(|| refined_by.clone())),
             None => match arm_urdf::default_marker(&params, &name) {
-                Some(m) => (m, "default (anatomical estimate)"),
+                Some(m) => (m, "default (anatomical estimate)".to_string()),
                 None => continue,
             },
         };
         markers.insert(name, json!({"link": m.link, "offset_m": m.offset, "weight": m.weight, "source": src}));
     }
     let measured = offsets.markers.len();
+    let from = if refined_by.is_empty() { "measured".to_string() } else { format!("from the {refined_by}") };
+    let from = from.replace("from the functional", "from functional");
     let summary = format!(
-        "upper arm {:.3} m ({}), forearm {:.3} m ({}), hand {:.3} m ({}); {} markers, {measured} from the static trial",
+        "upper arm {:.3} m ({}), forearm {:.3} m ({}), hand {:.3} m ({}); {} markers, {measured} {from}",
         ua.length_m,
         source(mc.upper_arm_length_m, params.upper_arm_length_m),
         fa.length_m,
@@ -302,7 +422,7 @@ pub fn build_model(
         "handle_distance_m": body.handle_distance_m,
         "static_trial": static_info.map(|s| s.0),
         "static_frames": static_info.map(|s| s.2),
-        "world_frame": crate::series::ISB_FRAME,
+        "world_frame": world_frame,
         "gravity_m_s2": arm_urdf::GRAVITY,
         "joints": arm_urdf::joint_names(),
         "lengths": lengths,
@@ -311,6 +431,7 @@ pub fn build_model(
         "params": params,
         "markers": markers,
         "static_markers": static_info.map(|s| s.1),
+        "calibration": calibration,
         "notes": notes,
     });
     Ok(BuiltModel { urdf, markers_toml, report, summary })

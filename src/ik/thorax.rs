@@ -150,6 +150,95 @@ pub fn thorax_poses(ts: &TimeSeries, names: [&str; 4]) -> Result<Vec<Option<Pose
         .collect())
 }
 
+/// Where a series has no thorax frame, and why: the frames without one, per landmark the frames
+/// in which it is missing (not finite), and the frames where all four are present but degenerate.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct ThoraxCoverage {
+    /// The landmark labels, IJ, PX, C7, T8 order.
+    pub markers: Vec<String>,
+    pub frames: usize,
+    pub frames_without: usize,
+    /// Per landmark (same order): frames in which it is missing.
+    pub missing: Vec<usize>,
+    pub degenerate: usize,
+}
+
+impl ThoraxCoverage {
+    /// Counts the frames of `ts` (lab frame) without a thorax frame from `names`; errors as
+    /// [`thorax_poses`].
+    pub fn of(ts: &TimeSeries, names: [&str; 4]) -> Result<ThoraxCoverage, IkError> {
+        let poses = thorax_poses(ts, names)?;
+        let mut c =
+            ThoraxCoverage { markers: names.map(String::from).to_vec(), missing: vec![0; 4], ..Default::default() };
+        let cols: Vec<&[[f64; 3]]> = names
+            .iter()
+            .filter_map(|n| point_channel(ts, n))
+            .filter_map(|i| match &ts.channels[i].samples {
+                Samples::Point(v) => Some(v.as_slice()),
+                Samples::Scalar(_) => None,
+            })
+            .collect();
+        c.add(&poses, &cols);
+        Ok(c)
+    }
+
+    fn add(&mut self, poses: &[Option<Pose>], cols: &[&[[f64; 3]]]) {
+        for (i, p) in poses.iter().enumerate() {
+            self.frames += 1;
+            if p.is_some() {
+                continue;
+            }
+            self.frames_without += 1;
+            let mut any = false;
+            for (k, col) in cols.iter().enumerate() {
+                if !col.get(i).is_some_and(|p| p.iter().all(|x| x.is_finite())) {
+                    self.missing[k] += 1;
+                    any = true;
+                }
+            }
+            if !any {
+                self.degenerate += 1;
+            }
+        }
+    }
+
+    /// Adds another chunk's counts.
+    pub fn merge(&mut self, o: &ThoraxCoverage) {
+        if self.missing.len() < o.missing.len() {
+            self.missing.resize(o.missing.len(), 0);
+        }
+        if self.markers.is_empty() {
+            self.markers = o.markers.clone();
+        }
+        self.frames += o.frames;
+        self.frames_without += o.frames_without;
+        for (a, b) in self.missing.iter_mut().zip(&o.missing) {
+            *a += b;
+        }
+        self.degenerate += o.degenerate;
+    }
+
+    /// "no thorax frame in N of M frames: missing IJ (n), PX (n) ...; degenerate (n)".
+    pub fn describe(&self) -> String {
+        let parts: Vec<String> = self
+            .markers
+            .iter()
+            .zip(&self.missing)
+            .filter(|(_, n)| **n > 0)
+            .map(|(m, n)| format!("{m} ({n})"))
+            .collect();
+        let mut s = format!("no thorax frame in {} of {} frames", self.frames_without, self.frames);
+        if !parts.is_empty() {
+            s.push_str(": missing ");
+            s.push_str(&parts.join(", "));
+        }
+        if self.degenerate > 0 {
+            s.push_str(&format!("; landmarks degenerate (collinear or coincident) in {} frames", self.degenerate));
+        }
+        s
+    }
+}
+
 /// `ts` with every marker channel (3-D, kind [`ChannelKind::Marker`]) re-expressed in the thorax
 /// frame of its own frame (m; see the module docs), `frame` set to [`THORAX_FRAME`]. Frames
 /// without a thorax frame are NaN in every marker channel. Scalar channels are kept as they are;
@@ -341,6 +430,33 @@ mod tests {
         let p = out.provenance.last().unwrap();
         assert!(p.contains("IJ, PX, C7, T8") && p.contains("1 of 3 frames") && p.contains("force"), "{p}");
         assert_eq!(out.meta["thorax_frame.frames_without"], "1");
+    }
+
+    #[test]
+    fn coverage_says_which_landmarks_are_missing() {
+        let frames = [(I3, [0.0; 3]); 5];
+        let mut ts = series(&frames, [0.1, -0.3, 0.2]);
+        // Frame 1 loses PX, frame 3 loses PX and T8, frame 4 has all four on one point.
+        for (ch, f) in [(1, 1), (1, 3), (3, 3)] {
+            if let Samples::Point(v) = &mut ts.channels[ch].samples {
+                v[f] = [f64::NAN; 3];
+            }
+        }
+        for ch in 0..4 {
+            if let Samples::Point(v) = &mut ts.channels[ch].samples {
+                v[4] = [0.5, 0.5, 0.5];
+            }
+        }
+        let c = ThoraxCoverage::of(&ts, ISB_THORAX_MARKERS).unwrap();
+        assert_eq!((c.frames, c.frames_without, c.missing.clone(), c.degenerate), (5, 3, vec![0, 2, 0, 1], 1));
+        assert_eq!(
+            c.describe(),
+            "no thorax frame in 3 of 5 frames: missing PX (2), T8 (1); landmarks degenerate (collinear or \
+             coincident) in 1 frames"
+        );
+        let mut all = c.clone();
+        all.merge(&c);
+        assert_eq!((all.frames, all.missing[1]), (10, 4));
     }
 
     #[test]

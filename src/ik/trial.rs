@@ -39,6 +39,9 @@ pub struct IkTotals {
     pub frames: usize,
     /// Per chain: frames flagged (too few markers, unobservable) and at the iteration limit.
     pub flagged: Vec<usize>,
+    /// Per chain: the flagged frames split by reason (too few markers; unobservable).
+    pub too_few: Vec<usize>,
+    pub unobservable: Vec<usize>,
     pub max_iterations: Vec<usize>,
     pub iterations: usize,
     pub fk_evals: usize,
@@ -64,6 +67,8 @@ pub fn solve_series(
     let nc = solver.chains().len();
     if totals.flagged.len() != nc {
         totals.flagged = vec![0; nc];
+        totals.too_few = vec![0; nc];
+        totals.unobservable = vec![0; nc];
         totals.max_iterations = vec![0; nc];
         totals.sq = vec![0.0; nm];
         totals.n = vec![0; nm];
@@ -86,6 +91,11 @@ pub fn solve_series(
             status_out[c].push(st.code() as f64);
             if st.flagged() {
                 totals.flagged[c] += 1;
+                if st == ChainStatus::TooFewMarkers {
+                    totals.too_few[c] += 1;
+                } else {
+                    totals.unobservable[c] += 1;
+                }
             } else if st == ChainStatus::MaxIterations {
                 totals.max_iterations[c] += 1;
             }
@@ -149,6 +159,34 @@ pub fn solve_series(
 }
 
 impl IkTotals {
+    /// Why frames were flagged, one line per reason: the thorax frame's missing landmarks (when
+    /// the markers were fitted in the thorax frame: `thorax`, whose frames without a thorax frame
+    /// are flagged on every chain as having no markers), then per chain "fewer than k markers"
+    /// and "unobservable" frames. Empty when nothing was flagged.
+    pub fn flag_reasons(&self, solver: &IkSolver, thorax: Option<&super::thorax::ThoraxCoverage>) -> Vec<String> {
+        let mut out = Vec::new();
+        let no_frame = thorax.map_or(0, |t| t.frames_without);
+        if let Some(t) = thorax.filter(|t| t.frames_without > 0) {
+            out.push(t.describe());
+        }
+        let k = solver.options().min_markers_per_chain;
+        for (c, ch) in solver.chains().iter().enumerate() {
+            let few = self.too_few.get(c).copied().unwrap_or(0).saturating_sub(no_frame);
+            let unobs = self.unobservable.get(c).copied().unwrap_or(0);
+            let mut parts = Vec::new();
+            if few > 0 {
+                parts.push(format!("fewer than {k} markers in {few} frames"));
+            }
+            if unobs > 0 {
+                parts.push(format!("markers present but not determining every joint in {unobs} frames"));
+            }
+            if !parts.is_empty() {
+                out.push(format!("{}: {}", ch.name, parts.join(", ")));
+            }
+        }
+        out
+    }
+
     /// Per-marker RMS residual over the trial (m), NaN for markers never seen.
     pub fn marker_rms(&self) -> Vec<f64> {
         self.sq.iter().zip(&self.n).map(|(s, &n)| if n > 0 { (s / n as f64).sqrt() } else { f64::NAN }).collect()
@@ -181,7 +219,10 @@ impl IkTotals {
                 json!({"name": ch.name,
                        "joints": ch.joints.iter().map(|&j| model.joints()[j].name.clone()).collect::<Vec<_>>(),
                        "markers": ch.markers.len(),
-                       "frames_flagged": self.flagged.get(c), "frames_at_iteration_limit": self.max_iterations.get(c)})
+                       "frames_flagged": self.flagged.get(c),
+                       "frames_too_few_markers": self.too_few.get(c),
+                       "frames_unobservable": self.unobservable.get(c),
+                       "frames_at_iteration_limit": self.max_iterations.get(c)})
             })
             .collect();
         let f = self.frames.max(1) as f64;

@@ -37,6 +37,8 @@ pub enum StageError {
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
     #[error(transparent)]
+    Calibration(#[from] crate::calibration::CalibrationError),
+    #[error(transparent)]
     Optim(#[from] crate::optim::OptimError),
     #[error("no subject {subject:?} in {}", .config.display())]
     NoSubject { subject: String, config: PathBuf },

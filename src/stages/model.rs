@@ -18,11 +18,24 @@
 //!
 //! Marker channels are matched by name (`RAC`), or by the part after the last `:` for
 //! labels with a subject prefix (`S01:RAC`).
+//!
+//! Calibration (`[model] calibration`, [`Calibration::choose`]): "auto" uses the static trial
+//! when there is one, else functional calibration ([`crate::calibration`]) when `[ik] frame =
+//! "thorax"`, on `[model] calibration_trial` or all the subject's propulsion trials with markers
+//! (those with the landmarks; pooled), else de Leva scaling. Functional calibration reads those
+//! trials' preprocess outputs (declared inputs), with each trial's marker map (`[ik]
+//! marker_labels` and the trial's own) and `[ik] thorax_markers`; the summary then says
+//! "functional calibration on <trials>".
 
 use super::outputs::{model::*, preprocess};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
-use crate::anthro::subject_model::{Body, MarkerAccumulator, MarkerMean, ModelConfig, build_model};
-use crate::config::{Subject, Trial, TrialKind};
+use crate::anthro::CalibrationMode;
+use crate::anthro::subject_model::{
+    Body, MarkerAccumulator, MarkerMean, ModelConfig, Refinement, build_model_from, initial_params,
+};
+use crate::calibration::{CalibrationTrial, FunctionalOptions};
+use crate::config::{Config, Subject, Trial, TrialKind};
+use crate::ik::IkFrame;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -56,6 +69,56 @@ pub fn static_means(path: &Path) -> Result<(BTreeMap<String, MarkerMean>, usize)
     Ok((acc.finish(), acc.rows))
 }
 
+/// What the model stage calibrates from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Calibration<'a> {
+    Static(&'a Trial),
+    /// Candidate trials (those without the landmarks are skipped in "auto").
+    Functional(Vec<&'a Trial>),
+    /// De Leva scaling; why.
+    None(String),
+}
+
+impl<'a> Calibration<'a> {
+    /// The choice for a subject (see the module docs).
+    pub fn choose(cfg: &'a Config, subject: &'a Subject) -> Calibration<'a> {
+        let mc = &cfg.model;
+        let functional = || -> Vec<&'a Trial> {
+            subject.marker_trials().filter(|t| mc.calibration_trial.as_ref().is_none_or(|n| &t.name == n)).collect()
+        };
+        match mc.calibration {
+            CalibrationMode::None => {
+                Calibration::None("model.calibration = \"none\": de Leva lengths, default marker placements".into())
+            }
+            CalibrationMode::Static => match static_trial(subject, mc) {
+                Some(t) => Calibration::Static(t),
+                None => Calibration::None("no static trial with markers".into()),
+            },
+            CalibrationMode::Functional => Calibration::Functional(functional()),
+            CalibrationMode::Auto => {
+                if let Some(t) = static_trial(subject, mc) {
+                    Calibration::Static(t)
+                } else if cfg.ik.frame != IkFrame::Thorax {
+                    Calibration::None(
+                        "no static trial with markers, and [ik] frame is not \"thorax\" (functional calibration \
+                         needs it): de Leva lengths, configured thorax pose, default marker placements"
+                            .into(),
+                    )
+                } else {
+                    let t = functional();
+                    if t.is_empty() {
+                        Calibration::None(
+                            "no static trial and no propulsion trial with markers: de Leva lengths".into(),
+                        )
+                    } else {
+                        Calibration::Functional(t)
+                    }
+                }
+            }
+        }
+    }
+}
+
 impl Stage for ModelStage {
     fn name(&self) -> &'static str {
         STAGE
@@ -69,25 +132,32 @@ impl Stage for ModelStage {
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
         let mc = &ctx.cfg.model;
         let s = ctx.subject;
-        let st = static_trial(s, mc);
-        let inputs = st.map(|t| preprocess::series(ctx, &t.name)).into_iter().collect();
+        let choice = Calibration::choose(ctx.cfg, s);
+        let (st, func): (Option<&Trial>, Vec<&Trial>) = match &choice {
+            Calibration::Static(t) => (Some(*t), vec![]),
+            Calibration::Functional(v) => (None, v.clone()),
+            Calibration::None(_) => (None, vec![]),
+        };
+        let inputs = st.iter().chain(func.iter()).map(|t| preprocess::series(ctx, &t.name)).collect();
+        let ik = &ctx.cfg.ik;
         let config = json!({
             "model": mc,
             "subject": {"sex": s.sex, "height_m": s.height_m, "mass_kg": s.mass_kg, "handle_distance_m": s.handle_distance_m},
             "static_trial": st.map(|t| t.name.clone()),
+            "functional_trials": func.iter().map(|t| t.name.clone()).collect::<Vec<_>>(),
+            "functional": (!func.is_empty()).then(|| json!({
+                "thorax_markers": ik.thorax_markers,
+                "marker_labels": func.iter().map(|t| ctx.cfg.marker_labels(t)).collect::<Vec<_>>(),
+                "ik": {"max_iterations": ik.max_iterations, "first_frame_iterations": ik.first_frame_iterations,
+                       "tolerance_rad": ik.tolerance_rad, "min_markers_per_arm": ik.min_markers_per_arm,
+                       "respect_limits": ik.respect_limits},
+            })),
         });
         Ok(Plan { inputs, config })
     }
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
         let mc = &ctx.cfg.model;
         let s = ctx.subject;
-        let loaded = match static_trial(s, mc) {
-            Some(t) => {
-                let (means, rows) = static_means(&inputs.path(preprocess::series(ctx, &t.name))?)?;
-                Some((t.name.clone(), means, rows))
-            }
-            None => None,
-        };
         let body = Body {
             id: &s.id,
             sex: s.sex,
@@ -95,7 +165,55 @@ impl Stage for ModelStage {
             mass_kg: s.mass_kg,
             handle_distance_m: s.handle_distance_m,
         };
-        let built = build_model(&body, mc, loaded.as_ref().map(|(n, m, r)| (n.as_str(), m, *r)))?;
+        let built = match Calibration::choose(ctx.cfg, s) {
+            Calibration::Static(t) => {
+                let (means, rows) = static_means(&inputs.path(preprocess::series(ctx, &t.name))?)?;
+                build_model_from(&body, mc, Refinement::Static { trial: &t.name, means: &means, rows })?
+            }
+            Calibration::None(why) => build_model_from(&body, mc, Refinement::None(why))?,
+            Calibration::Functional(trials) => {
+                let ik = &ctx.cfg.ik;
+                let thorax = [0, 1, 2, 3].map(|k| ik.thorax_markers[k].as_str());
+                let mut loaded = Vec::new();
+                let mut skipped = Vec::new();
+                for t in &trials {
+                    let path = inputs.path(preprocess::series(ctx, &t.name))?;
+                    let ts = crate::parquet_io::read_timeseries(&path)?;
+                    let labels = ctx.cfg.marker_labels(t);
+                    let missing = crate::calibration::has_landmarks(&ts, &labels, thorax);
+                    if missing.is_empty() {
+                        loaded.push((t.name.as_str(), ts, labels));
+                    } else {
+                        skipped.push((t.name.clone(), missing));
+                    }
+                }
+                if loaded.is_empty() && mc.calibration == CalibrationMode::Auto {
+                    let why = format!(
+                        "no static trial, and no propulsion trial has the landmarks for functional calibration \
+                         ({}): de Leva lengths, default marker placements",
+                        skipped.iter().map(|(t, m)| format!("{t}: no {}", m.join(", "))).collect::<Vec<_>>().join("; ")
+                    );
+                    build_model_from(&body, mc, Refinement::None(why))?
+                } else {
+                    if let Some((t, missing)) = skipped.first().filter(|_| loaded.is_empty()) {
+                        return Err(crate::calibration::CalibrationError::MissingLandmarks {
+                            trial: t.clone(),
+                            missing: missing.clone(),
+                        }
+                        .into());
+                    }
+                    let cal_trials: Vec<CalibrationTrial> =
+                        loaded.iter().map(|(n, ts, l)| CalibrationTrial { name: n, series: ts, labels: l }).collect();
+                    let opts = FunctionalOptions { thorax_markers: thorax, clusters: &mc.clusters, ik: ik.options() };
+                    let start = initial_params(&body, mc);
+                    let mut cal = crate::calibration::functional(&start, &cal_trials, &opts)?;
+                    for (t, m) in &skipped {
+                        cal.notes.push(format!("trial {t} not used for calibration: no {}", m.join(", ")));
+                    }
+                    build_model_from(&body, mc, Refinement::Functional(cal))?
+                }
+            }
+        };
         out.write_bytes(urdf(ctx), built.urdf.as_bytes())?;
         out.write_bytes(markers(ctx), built.markers_toml.as_bytes())?;
         out.write_json(report(ctx), &built.report)?;
@@ -132,6 +250,7 @@ mod tests {
             sync_offset_s: None,
             sync_event: None,
             axes: None,
+            marker_labels: Default::default(),
         }
     }
 
@@ -144,6 +263,38 @@ mod tests {
         assert_eq!(static_trial(&s, &ModelConfig::default()).map(|t| t.name.as_str()), Some("b"));
         let off = ModelConfig { use_static_trial: false, ..Default::default() };
         assert!(static_trial(&s, &off).is_none());
+    }
+
+    #[test]
+    fn calibration_choice() {
+        let text = |model: &str, ik: &str, stat: bool| {
+            let mut t = format!(
+                "[model]\n{model}\n[ik]\n{ik}\n[[subject]]\nid = \"S\"\nsex = \"male\"\nheight_m = 1.7\nmass_kg = 70.0\nhandle_distance_m = 0.3\n"
+            );
+            for n in ["a", "b"] {
+                t.push_str(&format!("[[subject.trial]]\nname = \"{n}\"\nkind = \"propulsion\"\ninterface = \"handrim\"\nmarkers = \"{n}.trc\"\n"));
+            }
+            if stat {
+                t.push_str("[[subject.trial]]\nname = \"st\"\nkind = \"static\"\ninterface = \"handrim\"\nmarkers = \"st.trc\"\n");
+            }
+            crate::config::Config::from_str_at(&t, Path::new("p.toml"), Path::new(".")).unwrap()
+        };
+        let names = |c: &Calibration| match c {
+            Calibration::Static(t) => vec![format!("static {}", t.name)],
+            Calibration::Functional(v) => v.iter().map(|t| t.name.clone()).collect(),
+            Calibration::None(why) => vec![format!("none: {why}")],
+        };
+        let choose = |c: &crate::config::Config| names(&Calibration::choose(c, &c.subjects[0]));
+        // auto: the static trial first, then functional in the thorax frame, else de Leva.
+        assert_eq!(choose(&text("", "frame = \"thorax\"", true)), ["static st"]);
+        assert_eq!(choose(&text("", "frame = \"thorax\"", false)), ["a", "b"]);
+        assert!(choose(&text("", "", false))[0].contains("[ik] frame is not"));
+        let c = text("calibration = \"functional\"\ncalibration_trial = \"b\"", "frame = \"thorax\"", true);
+        assert_eq!(choose(&c), ["b"]);
+        assert!(choose(&text("calibration = \"none\"", "", true))[0].starts_with("none"));
+        let plan = ModelStage.plan(&StageCtx::new(&c, &c.subjects[0])).unwrap();
+        assert_eq!(plan.config["functional_trials"], json!(["b"]));
+        assert_eq!(plan.inputs.len(), 1);
     }
 
     /// The whole stage through the runner's plan/run/commit, with a Parquet static trial.

@@ -4,15 +4,20 @@
 //! docs/ik_marker_mapping.md, marker RMS residuals reported per file and per marker.
 //!
 //! The model's thorax is fixed to its world, the subject is not: every trial is first
-//! re-expressed in the per-frame ISB thorax frame (propel::ik::thorax). The model is then
-//! calibrated per trial from the data (there is no static trial): segment lengths are median
-//! joint-centre distances, landmark offsets come from the measured landmark breadths, and the
-//! 4-marker upper-arm clusters are placed on the humerus from a first IK pass that uses the bony
-//! landmarks only.
+//! re-expressed in the per-frame ISB thorax frame (propel::ik::thorax). The model is calibrated
+//! from the data by the library's functional calibration (propel::calibration::functional;
+//! there is no static trial): shoulder centres by a sphere fit of the elbow centre, segment
+//! lengths as median joint-centre distances, landmark offsets from the measured breadths, the
+//! 4-marker upper-arm clusters placed on the humerus from a first IK pass on the bony landmarks.
+//!
+//! The first test calibrates per trial through the library; the second runs `pipeline run`
+//! (model + ik stages) on a pipeline.toml alone, one calibration pooled over the trials.
 
-use crate::util::shared_dir;
+use crate::util::{pipeline, scratch, shared_dir, text};
 use nalgebra::Vector3;
-use propel::anthro::arm_urdf::{ArmModelParams, MarkerDef, MarkerOffsets, arms_markers_toml, arms_urdf};
+use propel::anthro::arm_urdf::ArmModelParams;
+use propel::calibration::functional::model_of;
+use propel::calibration::{CalibrationTrial, FunctionalOptions, functional};
 use propel::ik::thorax::{ISB_THORAX_MARKERS, THORAX_FRAME, to_thorax_frame};
 use propel::ik::trial::{IkTotals, map_markers, solve_series};
 use propel::ik::{IkOptions, IkSolver};
@@ -61,7 +66,7 @@ fn model_name(label: &str) -> String {
     }
 }
 
-/// The alias table for `map_markers` (model name -> recording label), for the names that differ.
+/// The marker map (`[ik] marker_labels`: model name -> recording label), for the names that differ.
 fn aliases() -> BTreeMap<String, String> {
     ["R3M", "R5M", "L3M", "L5M"].iter().map(|l| (model_name(l), l.to_string())).collect()
 }
@@ -107,164 +112,12 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-/// Per-coordinate median of points.
-fn median3(v: &[V3]) -> V3 {
-    V3::new(
-        median(v.iter().map(|p| p.x).collect()),
-        median(v.iter().map(|p| p.y).collect()),
-        median(v.iter().map(|p| p.z).collect()),
-    )
-}
-
-/// Per-coordinate mean over the frames where the marker is present.
-fn mean_point(ts: &TimeSeries, name: &str) -> V3 {
-    let p: Vec<V3> = points(ts, name).iter().filter_map(|p| v3(*p)).collect();
-    assert!(!p.is_empty(), "{name} never present");
-    p.iter().sum::<V3>() / p.len() as f64
-}
-
-/// The model and marker placements estimated from one trial (thorax-frame markers).
-struct Calibration {
-    params: ArmModelParams,
-    offsets: MarkerOffsets,
-    notes: Vec<String>,
-}
-
-fn def(name: &str, link: &str, offset: V3, weight: f64) -> MarkerDef {
-    MarkerDef { name: name.into(), link: link.into(), offset: [offset.x, offset.y, offset.z], weight }
-}
-
-/// Segment lengths, shoulder centres and landmark offsets from the data (see
-/// docs/ik_marker_mapping.md, "Calibration").
-fn calibrate(ts: &TimeSeries) -> Calibration {
-    // Height and mass only scale inertia (IK does not use it) and the defaults of markers that
-    // fei-nta does not have; every placement used below is measured.
-    let mut p = ArmModelParams::new(Sex::Male, 1.75, 70.0);
-    let mut o = MarkerOffsets::default();
-    let mut notes = Vec::new();
-    // The world of the model is the thorax frame.
-    p.thorax_position_m = [0.0; 3];
-    p.thorax_rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    // Thorax markers: fixed to the world, mean thorax-frame position, weight 0 (no unknowns, so
-    // they cannot change the fit; weight 0 keeps them out of the frame RMS but their residuals
-    // are still reported).
-    let (rac, lac) = (mean_point(ts, "RAC"), mean_point(ts, "LAC"));
-    for n in ["IJ", "PX", "C7", "T8", "RAC", "LAC"] {
-        o.insert(def(n, "thorax", mean_point(ts, n), 0.0));
-    }
-    // Shoulder centres: the model builder's rule (below the acromion by 17 % of the acromion
-    // distance, along the thorax -Y).
-    let drop = p.shoulder_drop_frac * (rac - lac).norm();
-    let (ghr, ghl) = (rac - V3::y() * drop, lac - V3::y() * drop);
-    p.shoulder_r_m = [ghr.x, ghr.y, ghr.z];
-    p.shoulder_l_m = [ghl.x, ghl.y, ghl.z];
-    notes.push(format!(
-        "acromion distance {:.1} mm, drop {:.1} mm; GH r {:.1?} l {:.1?} mm (thorax frame)",
-        (rac - lac).norm() * 1e3,
-        drop * 1e3,
-        (ghr * 1e3).as_slice(),
-        (ghl * 1e3).as_slice()
-    ));
-    struct SideMeas {
-        upper: f64,
-        fore: f64,
-        hand: f64,
-        elbow_w: f64,
-        wrist_w: f64,
-        m5_along: f64,
-        m5_perp: f64,
-    }
-    let mut meas = Vec::new();
-    for (side, gh) in [(Side::Right, ghr), (Side::Left, ghl)] {
-        let s = px(side);
-        let m = |b: &str, i: usize| at(ts, &format!("{s}{b}"), i);
-        let (mut up, mut fore, mut hand, mut ew, mut ww, mut along, mut perp) =
-            (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-        for i in 0..ts.len {
-            let (le, me, rs, us, m3, m5) = (m("LE", i), m("ME", i), m("RS", i), m("US", i), m("3M", i), m("5M", i));
-            let ejc = le.zip(me).map(|(a, b)| (a + b) * 0.5);
-            let wjc = rs.zip(us).map(|(a, b)| (a + b) * 0.5);
-            if let Some(e) = ejc {
-                up.push((e - gh).norm());
-            }
-            if let (Some(a), Some(b)) = (le, me) {
-                ew.push((a - b).norm());
-            }
-            if let (Some(a), Some(b)) = (rs, us) {
-                ww.push((a - b).norm());
-            }
-            if let (Some(e), Some(w)) = (ejc, wjc) {
-                fore.push((w - e).norm());
-            }
-            if let (Some(w), Some(m3)) = (wjc, m3) {
-                hand.push((m3 - w).norm());
-                if let Some(m5) = m5 {
-                    // 5M relative to 3M in the hand frame (static_refine's convention: Y from
-                    // the grip point to the wrist centre, X in the metacarpal plane): along
-                    // = +Y component, perp = distance from the hand's long axis.
-                    let y = (w - m3).normalize();
-                    let d = m5 - m3;
-                    let a = d.dot(&y);
-                    along.push(a);
-                    perp.push((d - y * a).norm());
-                }
-            }
-        }
-        meas.push(SideMeas {
-            upper: median(up),
-            fore: median(fore),
-            hand: median(hand),
-            elbow_w: median(ew),
-            wrist_w: median(ww),
-            m5_along: median(along),
-            m5_perp: median(perp),
-        });
-    }
-    let avg = |f: fn(&SideMeas) -> f64| 0.5 * (f(&meas[0]) + f(&meas[1]));
-    p.upper_arm_length_m = Some(avg(|m| m.upper));
-    p.forearm_length_m = Some(avg(|m| m.fore));
-    p.hand_length_m = Some(avg(|m| m.hand));
-    p.elbow_width_m = avg(|m| m.elbow_w);
-    p.wrist_width_m = avg(|m| m.wrist_w);
-    for (side, m) in [(Side::Right, &meas[0]), (Side::Left, &meas[1])] {
-        notes.push(format!(
-            "{side:?}: upper arm {:.1}, forearm {:.1}, hand {:.1}, LE-ME {:.1}, RS-US {:.1}, 5M from 3M {:.1} across / \
-             {:.1} along (mm)",
-            m.upper * 1e3,
-            m.fore * 1e3,
-            m.hand * 1e3,
-            m.elbow_w * 1e3,
-            m.wrist_w * 1e3,
-            m.m5_perp * 1e3,
-            m.m5_along * 1e3
-        ));
-    }
-    let (lu, lf, lh) = (p.upper_arm().length_m, p.forearm().length_m, p.hand().length_m);
-    let lw = p.landmark_weight;
-    for (side, m) in [(Side::Right, &meas[0]), (Side::Left, &meas[1])] {
-        let (s, x, k) = (px(side), sx(side), if side == Side::Right { 1.0 } else { -1.0 });
-        // Epicondyles about the elbow centre along the humerus Z (lateral = +Z right, -Z left).
-        o.insert(def(&format!("{s}LE"), &format!("humerus{x}"), V3::new(0.0, -lu, k * 0.5 * m.elbow_w), lw));
-        o.insert(def(&format!("{s}ME"), &format!("humerus{x}"), V3::new(0.0, -lu, -k * 0.5 * m.elbow_w), lw));
-        // Styloids about the wrist centre along the radius X (radial styloid forward in neutral).
-        o.insert(def(&format!("{s}RS"), &format!("radius{x}"), V3::new(0.5 * m.wrist_w, -lf, 0.0), lw));
-        o.insert(def(&format!("{s}US"), &format!("radius{x}"), V3::new(-0.5 * m.wrist_w, -lf, 0.0), lw));
-        // 3rd metacarpal head = the grip point; 5th behind it (ulnar side) and slightly proximal.
-        let g = p.grip(side);
-        o.insert(def(&format!("{s}M3"), &format!("hand{x}"), V3::from(g), lw));
-        o.insert(def(&format!("{s}M5"), &format!("hand{x}"), V3::new(-m.m5_perp, -lh + m.m5_along, 0.0), lw));
-    }
-    Calibration { params: p, offsets: o, notes }
-}
-
-/// The model with the marker sidecar written by the model builder.
-fn build_model(c: &Calibration) -> Model {
-    let urdf = arms_urdf(&c.params).unwrap();
-    let mut model = propel::model::urdf::load_str(&urdf, "fei-nta.urdf").unwrap();
-    let toml = arms_markers_toml(&c.params, &c.offsets).unwrap();
-    let specs = propel::model::markers::parse_markers(toml.as_bytes(), "fei-nta.markers.toml").unwrap();
-    model.set_markers(&specs).unwrap();
-    model
+/// The upper-arm clusters as `[model.clusters]` gives them (link -> labels).
+fn clusters() -> BTreeMap<String, Vec<String>> {
+    [Side::Right, Side::Left]
+        .iter()
+        .map(|&s| (format!("humerus{}", sx(s)), CLUSTER.iter().map(|c| format!("{}{c}", px(s))).collect()))
+        .collect()
 }
 
 struct Pass {
@@ -281,55 +134,6 @@ fn run_pass(model: &Model, ts: &TimeSeries) -> Pass {
     let out = solve_series(&mut solver, ts, &map, &mut totals).unwrap();
     let chains = solver.chains().iter().map(|c| c.name.clone()).collect();
     Pass { totals, out, map, chains }
-}
-
-/// Cluster offsets in the humerus frames of a landmark-only IK (per-coordinate median over the
-/// frames where that humerus has a pose and the marker is present), with a line per marker.
-fn cluster_offsets(model: &Model, ts: &TimeSeries, pass: &Pass, weight: f64) -> (Vec<MarkerDef>, Vec<String>) {
-    let mut data = propel::dynamics::Data::new(model);
-    let mut per: BTreeMap<String, Vec<V3>> = BTreeMap::new();
-    let mut spread = Vec::new();
-    let qcols: Vec<&[f64]> = model.joints().iter().map(|j| scalars(&pass.out, &format!("q.{}", j.name))).collect();
-    let mut q = vec![0.0; model.nq()];
-    for i in 0..ts.len {
-        for (j, c) in qcols.iter().enumerate() {
-            q[j] = c[i];
-        }
-        propel::dynamics::kinematics::frames_forward_kinematics(model, &mut data, &q).unwrap();
-        for side in [Side::Right, Side::Left] {
-            let hum = model.frame_index(&format!("humerus{}", sx(side))).unwrap();
-            let pl = data.o_mf[hum];
-            if !pl.translation.iter().chain(pl.rotation.iter()).all(|v| v.is_finite()) {
-                continue;
-            }
-            for c in CLUSTER {
-                let name = format!("{}{c}", px(side));
-                if let Some(p) = at(ts, &name, i) {
-                    per.entry(name).or_default().push(pl.rotation.transpose() * (p - pl.translation));
-                }
-            }
-        }
-    }
-    let mut defs = Vec::new();
-    for side in [Side::Right, Side::Left] {
-        for c in CLUSTER {
-            let name = format!("{}{c}", px(side));
-            let v = per.get(&name).map(Vec::as_slice).unwrap_or(&[]);
-            assert!(v.len() > 100, "{name}: only {} frames to place it", v.len());
-            let m = median3(v);
-            // How constant the marker is in the bone frame (soft-tissue artefact + IK error).
-            let d = median(v.iter().map(|p| (p - m).norm()).collect());
-            spread.push(format!(
-                "{name} at {:.1?} mm in humerus{} (median distance from it {:.1} mm, {} frames)",
-                (m * 1e3).as_slice(),
-                sx(side),
-                d * 1e3,
-                v.len()
-            ));
-            defs.push(def(&name, &format!("humerus{}", sx(side)), m, weight));
-        }
-    }
-    (defs, spread)
 }
 
 /// Per frame: the RMS of the given markers' residuals (m) over those present; NaN when none.
@@ -384,23 +188,6 @@ fn landmark_names(side: Option<Side>) -> Vec<String> {
     sides.iter().flat_map(|&s| ARM_LANDMARKS.iter().map(move |b| model_name(&format!("{}{b}", px(s))))).collect()
 }
 
-/// Least-squares sphere through points (|p − c|² = r², linear in c and r² − |c|²): centre,
-/// radius and the median |distance − r| (m).
-fn sphere_fit(pts: &[V3]) -> Option<(V3, f64, f64)> {
-    let mut a = nalgebra::Matrix4::<f64>::zeros();
-    let mut b = nalgebra::Vector4::<f64>::zeros();
-    for p in pts {
-        let row = nalgebra::Vector4::new(2.0 * p.x, 2.0 * p.y, 2.0 * p.z, 1.0);
-        a += row * row.transpose();
-        b += row * p.norm_squared();
-    }
-    let x = a.lu().solve(&b)?;
-    let c = V3::new(x[0], x[1], x[2]);
-    let r = (x[3] + c.norm_squared()).sqrt();
-    let res = median(pts.iter().map(|p| ((p - c).norm() - r).abs()).collect());
-    r.is_finite().then_some((c, r, res))
-}
-
 /// RMS residual of one marker over the frames `use_frame` selects (m).
 fn marker_rms_where(pass: &Pass, marker: &str, use_frame: &[bool]) -> f64 {
     let r = scalars(&pass.out, &format!("residual.{marker}"));
@@ -424,26 +211,9 @@ fn complete_frame_rms(pass: &Pass, markers: &[String], complete: &[bool]) -> Vec
     frame_rms(pass, markers).iter().zip(complete).filter(|(_, c)| **c).map(|(v, _)| *v).collect()
 }
 
-/// `ts` with every marker of each arm moved by minus its acromion's displacement from the
-/// acromion's mean position (a glenohumeral centre that translates with the acromion instead of
-/// staying fixed in the thorax); frames without the acromion are NaN for that arm.
-fn follow_acromion(ts: &TimeSeries) -> TimeSeries {
-    let mut out = ts.clone();
-    for side in [Side::Right, Side::Left] {
-        let s = px(side);
-        let ac = points(ts, &format!("{s}AC")).to_vec();
-        let mean = mean_point(ts, &format!("{s}AC"));
-        let arm: Vec<String> = ARM_LANDMARKS.iter().chain(CLUSTER.iter()).map(|b| format!("{s}{b}")).collect();
-        for c in out.channels.iter_mut().filter(|c| arm.contains(&c.name)) {
-            if let Samples::Point(v) = &mut c.samples {
-                for (p, a) in v.iter_mut().zip(&ac) {
-                    let d = V3::from(*a) - mean;
-                    *p = [p[0] - d.x, p[1] - d.y, p[2] - d.z];
-                }
-            }
-        }
-    }
-    out
+/// The fei-nta marker map and clusters as the library takes them.
+fn options(cl: &BTreeMap<String, Vec<String>>) -> FunctionalOptions<'_> {
+    FunctionalOptions { thorax_markers: ISB_THORAX_MARKERS, clusters: cl, ik: IkOptions::default() }
 }
 
 #[test]
@@ -454,6 +224,7 @@ fn fei_nta_trials_through_ik_for_both_arms() {
         return;
     }
     let lm_all = landmark_names(None);
+    let (labels, cl) = (aliases(), clusters());
     for f in FILES {
         let rec = read_path(&dir.join(f), &ReadOptions::default()).unwrap();
         let lab = rec.stream("markers").unwrap();
@@ -479,24 +250,56 @@ fn fei_nta_trials_through_ik_for_both_arms() {
         );
         assert!(fwd > 0.9 && up > 0.9 && right > 0.95, "{f}: thorax axes {fwd} {up} {right}");
 
-        // Pass 1: bony landmarks only; the clusters placed on the humerus from it; pass 2: all.
-        let cal = calibrate(&ts);
+        // The library's functional calibration on this trial alone (lab-frame markers in).
+        let start = ArmModelParams::new(Sex::Male, 1.75, 70.0);
+        let trial = CalibrationTrial { name: f, series: lab, labels: &labels };
+        let cal = functional(&start, &[trial], &options(&cl)).unwrap();
         for n in &cal.notes {
             eprintln!("  {n}");
         }
-        let model1 = build_model(&cal);
-        let pass1 = run_pass(&model1, &ts);
-        let (cluster, spread) = cluster_offsets(&model1, &ts, &pass1, cal.params.cluster_weight);
-        for s in &spread {
-            eprintln!("  {s}");
+        let e = &cal.estimates;
+        let g = |k: &str| e[k]["m"].as_f64().unwrap() * 1e3;
+        eprintln!(
+            "  estimated (mm, R / L): upper arm {:.1} / {:.1}, forearm {:.1} / {:.1}, hand {:.1} / {:.1}, LE-ME {:.1} / \
+             {:.1}, RS-US {:.1} / {:.1}; model lengths {:.1}, {:.1}, {:.1}",
+            g("upper_arm_r"),
+            g("upper_arm_l"),
+            g("forearm_r"),
+            g("forearm_l"),
+            g("hand_r"),
+            g("hand_l"),
+            g("elbow_breadth_r"),
+            g("elbow_breadth_l"),
+            g("wrist_breadth_r"),
+            g("wrist_breadth_l"),
+            cal.params.upper_arm().length_m * 1e3,
+            cal.params.forearm().length_m * 1e3,
+            cal.params.hand().length_m * 1e3
+        );
+        for side in [Side::Right, Side::Left] {
+            let sc = &e[format!("shoulder_centre{}", sx(side))];
+            let res = sc["spread_m"].as_f64().unwrap();
+            eprintln!(
+                "  {side:?} shoulder centre {} mm (radius {:.1} mm, |residual| median {:.1} mm)",
+                sc["m"],
+                sc["radius_m"].as_f64().unwrap() * 1e3,
+                res * 1e3
+            );
+            // The elbow centre moves on a sphere about a thorax-fixed point to within a few mm.
+            assert!(sc["source"].as_str().unwrap().contains("sphere fit"), "{f}: {sc}");
+            assert!(res < 0.003, "{f} {side:?}: sphere fit residual {res} m");
         }
         let lu = cal.params.upper_arm().length_m;
+        let cluster: Vec<_> =
+            cal.offsets.markers.values().filter(|d| CLUSTER.iter().any(|c| d.name.ends_with(c))).collect();
+        assert_eq!(cluster.len(), 8, "{f}: cluster markers placed");
         for d in &cluster {
+            eprintln!("  {} at {:.1?} mm in {}: {}", d.name, d.offset.map(|c| c * 1e3), d.link, e["markers"][&d.name]);
             let lateral = if d.link.ends_with("_r") { d.offset[2] } else { -d.offset[2] };
             // On the upper arm: between the shoulder and the elbow, on its lateral side.
             assert!(d.offset[1] < 0.0 && d.offset[1] > -lu && lateral > 0.005, "{f}: {} at {:?}", d.name, d.offset);
         }
-        let x_of = |n: &str| cluster.iter().find(|d| d.name == n).map(|d| d.offset[0]).unwrap();
+        let x_of = |n: &str| cal.offsets.get(n).map(|d| d.offset[0]).unwrap();
         for s in ["R", "L"] {
             let ant =
                 x_of(&format!("{s}AS")) > x_of(&format!("{s}PS")) && x_of(&format!("{s}AI")) > x_of(&format!("{s}PI"));
@@ -505,59 +308,52 @@ fn fei_nta_trials_through_ik_for_both_arms() {
             let swapped = f == "day1/propulsion2.trc" && s == "L";
             assert_eq!(ant, !swapped, "{f}: {s} cluster: anterior labels not anterior (humerus X)");
         }
-        let mut cal2 = Calibration { params: cal.params.clone(), offsets: cal.offsets.clone(), notes: vec![] };
-        for d in cluster {
-            cal2.offsets.insert(d);
-        }
-        let model2 = build_model(&cal2);
-        let pass2 = run_pass(&model2, &ts);
-
-        for (what, model, pass) in [("pass 1 (landmarks)", &model1, &pass1), ("pass 2 (+clusters)", &model2, &pass2)] {
-            let fr = frame_rms(pass, &lm_all);
-            let fr_c = complete_frame_rms(pass, &lm_all, &complete);
-            eprintln!(
-                "  {what}: landmark RMS per frame, median {:.1} mm (p95 {:.1}) over solved frames, {:.1} mm \
-                 (p95 {:.1}) over complete frames; frames flagged {:?}, at the iteration limit {:?} (right, \
-                 left); {:.1} LM iterations per frame",
-                median(fr.clone()) * 1e3,
-                percentile(fr, 0.95) * 1e3,
-                median(fr_c.clone()) * 1e3,
-                percentile(fr_c, 0.95) * 1e3,
-                pass.totals.flagged,
-                pass.totals.max_iterations,
-                pass.totals.iterations as f64 / pass.totals.frames as f64
-            );
-            report_markers(what, model, pass);
-        }
+        let model = model_of(&cal.params, &cal.offsets).unwrap();
+        let pass = run_pass(&model, &ts);
+        let fr = frame_rms(&pass, &lm_all);
+        let fr_c = complete_frame_rms(&pass, &lm_all, &complete);
+        let (med, p95) = (median(fr_c.clone()), percentile(fr_c, 0.95));
+        eprintln!(
+            "  landmark RMS per frame, median {:.1} mm (p95 {:.1}) over solved frames, {:.1} mm (p95 {:.1}) over \
+             complete frames; frames flagged {:?}, at the iteration limit {:?} (right, left); {:.1} LM iterations per \
+             frame; first pass (landmarks only) median {:.1} mm",
+            median(fr.clone()) * 1e3,
+            percentile(fr, 0.95) * 1e3,
+            med * 1e3,
+            p95 * 1e3,
+            pass.totals.flagged,
+            pass.totals.max_iterations,
+            pass.totals.iterations as f64 / pass.totals.frames as f64,
+            e["first_pass_landmark_rms_median_m"].as_f64().unwrap() * 1e3
+        );
+        report_markers("final", &model, &pass);
         // The thorax landmarks (weight 0, fixed at their mean): how rigid the trunk marker set is.
         // A wrong per-frame transform would leave them tens of mm off.
         for n in ["PX", "C7", "T8"] {
-            let r = marker_rms_where(&pass2, n, &vec![true; ts.len]);
+            let r = marker_rms_where(&pass, n, &vec![true; ts.len]);
             assert!(r < 0.006, "{f}: {n} moves {:.1} mm RMS in the thorax frame", r * 1e3);
         }
-        // The final fit (pass 2) over the complete frames: the median frame is within 12 mm; the
-        // tail (end of the push, arm reaching forward, acromion 25-40 mm from its mean: the
-        // shoulder girdle protracts and the model's glenohumeral centre, fixed in the thorax,
-        // cannot follow) within 40 mm; every landmark within 30 mm RMS.
-        let fr_c = complete_frame_rms(&pass2, &lm_all, &complete);
-        let (med, p95) = (median(fr_c.clone()), percentile(fr_c, 0.95));
-        assert!(med < 0.012 && p95 < 0.040, "{f}: landmark RMS median {med} p95 {p95} m");
+        // Over the complete frames: the median frame within 12 mm. The functional shoulder centre
+        // (an effective thoraco-humeral pivot that absorbs the girdle's protraction) removes the
+        // tail the acromion rule left at the end of the push (p95 28-34 mm with the rule,
+        // docs/ik_marker_mapping.md section 5): p95 within 16 mm. Every landmark within 30 mm RMS.
+        assert!(med < 0.012 && p95 < 0.016, "{f}: landmark RMS median {med} p95 {p95} m");
         let mut per_marker = String::new();
         for m in &lm_all {
-            let r = marker_rms_where(&pass2, m, &complete);
+            let r = marker_rms_where(&pass, m, &complete);
             per_marker.push_str(&format!(" {m}={:.1}", r * 1e3));
             assert!(r < 0.030, "{f}: {m} RMS {:.1} mm over complete frames", r * 1e3);
         }
-        eprintln!("  pass 2 landmark RMS over complete frames, mm:{per_marker}");
+        eprintln!("  landmark RMS over complete frames, mm:{per_marker}");
 
         // Per arm: frames solved, elbow flexion range, agreement with the marker geometry, cycle.
         for side in [Side::Right, Side::Left] {
             let x = sx(side);
-            let chain = pass2.chains.iter().position(|c| c.ends_with(x)).unwrap();
-            let status = scalars(&pass2.out, &format!("ik.status.{}", pass2.chains[chain]));
+            let chain = pass.chains.iter().position(|c| c.ends_with(x)).unwrap();
+            let status = scalars(&pass.out, &format!("ik.status.{}", pass.chains[chain]));
             let solved = status.iter().filter(|s| **s <= 1.0).count();
             let solved_complete = (0..ts.len).filter(|&i| complete[i] && status[i] <= 1.0).count();
-            let flex = scalars(&pass2.out, &format!("q.elbow_flex{x}"));
+            let flex = scalars(&pass.out, &format!("q.elbow_flex{x}"));
             let gh = V3::from(cal.params.shoulder(side));
             let diffs: Vec<f64> = (0..ts.len)
                 .filter(|&i| complete[i])
@@ -586,69 +382,136 @@ fn fei_nta_trials_through_ik_for_both_arms() {
                 assert!((period - 1.0).abs() < 0.1, "{f} {side:?}: period {period} s");
             }
         }
+    }
+}
 
-        // Diagnostics of the shoulder, landmarks only (pass 1 settings), complete frames.
-        // (a) A functional shoulder centre: a sphere fitted to the elbow centre in the thorax frame.
-        let mut cal3 = Calibration { params: cal.params.clone(), offsets: cal.offsets.clone(), notes: vec![] };
-        let mut radii = Vec::new();
-        for side in [Side::Right, Side::Left] {
-            let s = px(side);
-            let ejc: Vec<V3> = (0..ts.len)
-                .filter_map(|i| Some((at(&ts, &format!("{s}LE"), i)? + at(&ts, &format!("{s}ME"), i)?) * 0.5))
-                .collect();
-            let (c, r, res) = sphere_fit(&ejc).unwrap();
-            let gh = V3::from(cal.params.shoulder(side));
-            eprintln!(
-                "  {side:?} functional shoulder centre {:.1?} mm (radius {:.1} mm, fit |residual| median {:.1} mm), \
-                 {:.1} mm from the acromion-rule centre",
-                (c * 1e3).as_slice(),
-                r * 1e3,
-                res * 1e3,
-                (c - gh).norm() * 1e3
-            );
-            // The elbow centre moves on a sphere about a thorax-fixed point to within a few mm.
-            assert!(res < 0.003, "{f} {side:?}: sphere fit residual {res} m");
-            radii.push(r);
-            match side {
-                Side::Right => cal3.params.shoulder_r_m = [c.x, c.y, c.z],
-                Side::Left => cal3.params.shoulder_l_m = [c.x, c.y, c.z],
-            }
-        }
-        cal3.params.upper_arm_length_m = Some(0.5 * (radii[0] + radii[1]));
-        let lu3 = cal3.params.upper_arm().length_m;
-        for n in ["RLE", "RME", "LLE", "LME"] {
-            let mut d = cal3.offsets.get(n).unwrap().clone();
-            d.offset[1] = -lu3;
-            cal3.offsets.insert(d);
-        }
-        let model3 = build_model(&cal3);
-        let pass3 = run_pass(&model3, &ts);
-        // (b) The glenohumeral centre translating with the acromion (arm markers shifted back by
-        // the acromion's displacement from its mean), acromion rule otherwise.
-        let moved = follow_acromion(&ts);
-        let cal4 = calibrate(&moved);
-        let model4 = build_model(&cal4);
-        let pass4 = run_pass(&model4, &moved);
-        let stats = |p: &Pass| {
-            let v = complete_frame_rms(p, &lm_all, &complete);
-            (median(v.clone()), percentile(v, 0.95))
+/// The trials of the `pipeline run` test (propulsion2.trc, with its swapped left-cluster labels,
+/// is left to the label check of preprocess).
+const RUN_TRIALS: [(&str, &str); 4] = [
+    ("p1", "day1/propulsion1.trc"),
+    ("p3", "day1/propulsion3.trc"),
+    ("p4", "day1/propulsion4.trc"),
+    ("wc2", "day2/trial-02/wc2.trc"),
+];
+
+/// The project a lab would write for these recordings: its marker names mapped, the thorax
+/// frame, functional calibration (no static trial), the upper-arm clusters on the humerus.
+fn fei_nta_config(dir: &std::path::Path, calibration: &str) -> String {
+    let mut s = format!(
+        r#"[model]
+calibration = "{calibration}"
+
+[model.clusters]
+humerus_r = ["RAS", "RPS", "RAI", "RPI"]
+humerus_l = ["LAS", "LPS", "LAI", "LPI"]
+
+[ik]
+frame = "thorax"
+marker_labels = {{ RM3 = "R3M", RM5 = "R5M", LM3 = "L3M", LM5 = "L5M" }}
+
+[[subject]]
+id = "FN"
+sex = "male"
+height_m = 1.75
+mass_kg = 70.0
+handle_distance_m = 0.30
+"#
+    );
+    for (name, file) in RUN_TRIALS {
+        s.push_str(&format!(
+            "\n  [[subject.trial]]\n  name = \"{name}\"\n  kind = \"propulsion\"\n  interface = \"handrim\"\n  markers = \"{}\"\n",
+            dir.join(file).display()
+        ));
+    }
+    s
+}
+
+#[test]
+fn fei_nta_through_pipeline_run_with_functional_calibration() {
+    let dir = shared_dir().join("data/fei-nta-propulsion");
+    if !dir.is_dir() {
+        eprintln!("skipped: {} not found (the fei-nta data are not shipped with the repository)", dir.display());
+        return;
+    }
+    let dir = dir.canonicalize().unwrap();
+    let proj = scratch("fei_nta_functional");
+    // Functional calibration in the lab frame is a config error that says what to set.
+    let lab_cfg = fei_nta_config(&dir, "functional").replace("frame = \"thorax\"", "frame = \"lab\"");
+    std::fs::write(proj.join("pipeline.toml"), lab_cfg).unwrap();
+    let o = pipeline(&proj, &["run", "--stage", "model"]);
+    assert!(!o.status.success() && text(&o).contains("[ik] frame = \"thorax\""), "{}", text(&o));
+
+    std::fs::write(proj.join("pipeline.toml"), fei_nta_config(&dir, "functional")).unwrap();
+    let o = pipeline(&proj, &["run", "--stage", "ik"]);
+    let out = text(&o);
+    eprintln!("{out}");
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("functional calibration on p1, p3, p4, wc2"), "{out}");
+    // Why frames are flagged: the thorax landmarks missing at the edges of the volume.
+    assert!(out.contains("no thorax frame in") && out.contains("missing IJ"), "{out}");
+
+    let derived = proj.join("derived/FN");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(derived.join("model/model.report.json")).unwrap()).unwrap();
+    let e = &report["calibration"]["estimates"];
+    let l = &report["lengths"];
+    eprintln!(
+        "estimated lengths (m): upper arm {} ({}), forearm {} , hand {}; shoulder centres r {} l {} (m, thorax frame)",
+        l["upper_arm"]["m"],
+        l["upper_arm"]["source"],
+        l["forearm"]["m"],
+        l["hand"]["m"],
+        e["shoulder_centre_r"]["m"],
+        e["shoulder_centre_l"]["m"]
+    );
+    // Every estimate in the report has its source; the clusters and landmarks are all there.
+    for k in ["upper_arm_r", "forearm_l", "hand_r", "elbow_breadth_l", "wrist_breadth_r", "shoulder_centre_l"] {
+        assert!(e[k]["source"].is_string() && e[k]["m"].is_number() || e[k]["m"].is_array(), "{k}: {}", e[k]);
+    }
+    for m in ["RAS", "LPI", "RLE", "LM3", "RM5", "IJ", "T8"] {
+        assert!(e["markers"][m]["source"].is_string(), "{m}: {}", e["markers"][m]);
+        assert_eq!(report["markers"][m]["source"], e["markers"][m]["source"], "{m}");
+    }
+
+    let lm_all = landmark_names(None);
+    let thorax = ISB_THORAX_MARKERS;
+    for (name, _) in RUN_TRIALS {
+        let pre = propel::parquet_io::read_timeseries(&derived.join(format!("preprocess/{name}.parquet"))).unwrap();
+        let ik = propel::parquet_io::read_timeseries(&derived.join(format!("ik/{name}.parquet"))).unwrap();
+        let present = |label: &str, i: usize| at(&pre, label, i).is_some();
+        let has_thorax: Vec<bool> = (0..pre.len).map(|i| thorax.iter().all(|m| present(m, i))).collect();
+        let arm_labels = |side: Side| -> Vec<String> {
+            ARM_LANDMARKS.iter().chain(CLUSTER.iter()).map(|b| format!("{}{b}", px(side))).collect()
         };
-        let (s1, s3, s4) = (stats(&pass1), stats(&pass3), stats(&pass4));
-        eprintln!(
-            "  landmarks only, complete frames, landmark RMS median / p95 (mm): acromion rule {:.1} / {:.1}; \
-             functional centre {:.1} / {:.1}; centre moving with the acromion {:.1} / {:.1}",
-            s1.0 * 1e3,
-            s1.1 * 1e3,
-            s3.0 * 1e3,
-            s3.1 * 1e3,
-            s4.0 * 1e3,
-            s4.1 * 1e3
-        );
-        report_markers("functional centre", &model3, &pass3);
-        report_markers("moving centre", &model4, &pass4);
-        // Both shoulder models fit better than the acromion rule: the residual tail above is the
-        // shoulder girdle, not the arm.
-        assert!(s3.0 < s1.0 && s3.1 < 0.013, "{f}: functional shoulder centre: median {} p95 {} m", s3.0, s3.1);
-        assert!(s4.1 < 0.016 && s4.1 < s1.1, "{f}: a centre moving with the acromion leaves p95 {} m", s4.1);
+        let eligible = |side: Side| -> Vec<bool> {
+            let a = arm_labels(side);
+            (0..pre.len).map(|i| has_thorax[i] && a.iter().all(|m| present(m, i))).collect()
+        };
+        let both: Vec<bool> = {
+            let (r, l) = (eligible(Side::Right), eligible(Side::Left));
+            r.iter().zip(&l).map(|(a, b)| *a && *b).collect()
+        };
+        let mut line = format!("{name}:");
+        for side in [Side::Right, Side::Left] {
+            let el = eligible(side);
+            let status = scalars(&ik, &format!("ik.status.shoulder_elv_plane{}", sx(side)));
+            let n_el = el.iter().filter(|b| **b).count();
+            let solved = (0..ik.len).filter(|&i| el[i] && status[i] <= 1.0).count();
+            line.push_str(&format!(" {side:?} arm solved {solved} / {n_el} eligible frames;"));
+            assert!(n_el > 300, "{name} {side:?}: only {n_el} eligible frames");
+            assert!(solved as f64 >= 0.95 * n_el as f64, "{name} {side:?}: solved {solved} of {n_el}");
+        }
+        let cols: Vec<&[f64]> = lm_all.iter().map(|m| scalars(&ik, &format!("residual.{m}"))).collect();
+        let fr: Vec<f64> = (0..ik.len)
+            .filter(|&i| both[i])
+            .map(|i| {
+                let v: Vec<f64> = cols.iter().map(|c| c[i]).filter(|x| x.is_finite()).collect();
+                (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+            })
+            .collect();
+        let (med, p95) = (median(fr.clone()), percentile(fr, 0.95));
+        line.push_str(&format!(" landmark RMS median {:.1} mm, p95 {:.1} mm", med * 1e3, p95 * 1e3));
+        eprintln!("{line}");
+        assert!(med <= 0.012, "{name}: median landmark RMS {med} m");
     }
 }

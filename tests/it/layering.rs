@@ -19,8 +19,8 @@ const FLOORS: &[&[&str]] = &[
     &["dynamics"],
     // subject models and the measurement algorithms over TimeSeries
     &["anthro", "preprocess", "ik", "kinetics", "cycles"],
-    // forward simulation
-    &["sim"],
+    // forward simulation; functional calibration (anthro + ik)
+    &["sim", "calibration"],
     // searches and simulated-vs-measured metrics
     &["optim", "validation"],
     // the reports' building blocks
