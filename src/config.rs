@@ -37,7 +37,12 @@
 //!   markers = "raw/S01/propulsion1.c3d"
 //!   forces = "raw/S01/propulsion1_lever.csv"
 //!   sync_event = "sync"
+//!   # marker_labels = { RM5 = "R5M" }   (this trial's labels, merged over [ik] marker_labels)
 //! ```
+//!
+//! Cross-section checks live here: `[model] calibration = "functional"` needs `[ik] frame =
+//! "thorax"`, `"static"` a static trial per subject, `calibration_trial` a propulsion trial with
+//! markers; marker-map keys must be model marker names (or `[model.clusters]` markers).
 
 use crate::anthro::ModelConfig;
 use crate::cycles::CyclesConfig;

@@ -307,7 +307,7 @@ pub enum Refinement<'a> {
     /// The static trial: its name, marker means and frame count.
     Static { trial: &'a str, means: &'a BTreeMap<String, MarkerMean>, rows: usize },
     /// Functional calibration.
-    Functional(Calibrated),
+    Functional(Box<Calibrated>),
 }
 
 /// Builds the model of a subject from its config and (optionally) the static trial's
@@ -357,6 +357,7 @@ pub fn build_model_from(body: &Body, mc: &ModelConfig, refinement: Refinement) -
             (p, o, "static trial".to_string())
         }
         Refinement::Functional(c) => {
+            let c = *c;
             notes.extend(c.notes);
             calibration = Some(json!({"method": "functional", "trials": c.trials, "estimates": c.estimates}));
             marker_sources = c.marker_sources;

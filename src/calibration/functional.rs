@@ -25,6 +25,10 @@ pub const SPHERE_MAX_RESIDUAL_M: f64 = 0.010;
 /// ... and its radius within these multiples of de Leva's upper arm.
 pub const SPHERE_RADIUS_PLAUSIBLE: (f64, f64) = (0.5, 1.5);
 
+/// A cluster marker whose placement in one trial is farther than this from the estimate over
+/// all trials is reported in the notes, m.
+pub const CLUSTER_DISAGREE_M: f64 = 0.02;
+
 /// The thorax-fixed markers: fixed at their mean thorax-frame positions, weight 0.
 const THORAX_FIXED: [&str; 6] = ["IJ", "PX", "C7", "T8", "RAC", "LAC"];
 
@@ -83,7 +87,7 @@ pub fn has_landmarks(ts: &TimeSeries, labels: &BTreeMap<String, String>, thorax:
         let mut v: Vec<String> =
             ["LE", "ME", "RS", "US"].iter().map(|b| format!("{p}{b}")).filter(|n| !has(n)).collect();
         let (m3, m2, m5) = (format!("{p}M3"), format!("{p}M2"), format!("{p}M5"));
-        if !has(&m3) && !(has(&m2) && has(&m5)) {
+        if !(has(&m3) || (has(&m2) && has(&m5))) {
             v.push(format!("{m3} (or {m2} and {m5})"));
         }
         v
@@ -397,8 +401,8 @@ pub fn functional(
         if s.has_m3 {
             for (mk, slot) in [(&m2, 0), (&m5, 1)] {
                 let (mut across, mut along) = (Vec::new(), Vec::new());
-                for i in 0..pool.len {
-                    let (Some(w), Some(c), Some(x)) = (wjc[i], pool.at(&m3, i), pool.at(mk, i)) else { continue };
+                for (i, w) in wjc.iter().enumerate() {
+                    let (Some(w), Some(c), Some(x)) = (*w, pool.at(&m3, i), pool.at(mk, i)) else { continue };
                     // Hand frame (static_refine's convention): Y from the grip point (M3) to the
                     // wrist centre; the metacarpal's distance from that axis is "across".
                     let y = (w - c).normalize();
@@ -532,7 +536,8 @@ pub fn functional(
             }
         }
         let model = model_of(&p, &o1)?;
-        let mut per: BTreeMap<String, Vec<V3>> = BTreeMap::new();
+        // Per marker, per trial: the bone-frame positions.
+        let mut per: BTreeMap<String, Vec<Vec<V3>>> = BTreeMap::new();
         let mut data = crate::dynamics::Data::new(&model);
         let links: BTreeMap<&str, usize> =
             to_place.iter().filter_map(|(_, l)| Some((l.as_str(), model.frame_index(l)?))).collect();
@@ -544,9 +549,9 @@ pub fn functional(
             .filter(|(_, m)| m.link != "thorax" && !arm_urdf::is_cluster(&m.name) && m.weight > 0.0)
             .map(|(k, _)| k)
             .collect();
-        for (t, ts) in trials.iter().zip(&series) {
+        for (ti, (t, ts)) in trials.iter().zip(&series).enumerate() {
             let map = map_markers(&model, ts, &BTreeMap::new());
-            let mut solver = IkSolver::new(&model, opts.ik.clone());
+            let mut solver = IkSolver::new(&model, opts.ik);
             let mut totals = IkTotals::default();
             let out = solve_series(&mut solver, ts, &map, &mut totals)
                 .map_err(|source| CalibrationError::Ik { trial: t.name.into(), source })?;
@@ -587,25 +592,55 @@ pub fn functional(
                     }) else {
                         continue;
                     };
-                    per.entry(n.clone()).or_default().push(pl.rotation.transpose() * (x - pl.translation));
+                    let e = per.entry(n.clone()).or_insert_with(|| vec![Vec::new(); trials.len()]);
+                    e[ti].push(pl.rotation.transpose() * (x - pl.translation));
                 }
             }
         }
         est.insert("first_pass_landmark_rms_median_m".into(), json!(mm(median(lm_rms))));
         let cw = p.cluster_weight;
         for (n, link) in &to_place {
-            let v = per.get(n).map(Vec::as_slice).unwrap_or(&[]);
+            let by_trial = per.get(n).map(Vec::as_slice).unwrap_or(&[]);
+            let v: Vec<V3> = by_trial.iter().flatten().copied().collect();
             if v.len() < MIN_FRAMES {
                 notes.push(format!("cluster marker {n}: {} frames with a pose of {link}; not placed", v.len()));
                 continue;
             }
-            let m = median3(v);
+            // Each trial's median, then the median over the trials: one trial with swapped or
+            // moved markers does not drag the others' placement.
+            let medians: Vec<(usize, V3)> = by_trial
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| f.len() >= MIN_FRAMES / 5)
+                .map(|(i, f)| (i, median3(f)))
+                .collect();
+            let m = median3(&medians.iter().map(|(_, m)| *m).collect::<Vec<_>>());
             let spread = median(v.iter().map(|x| (x - m).norm()).collect());
-            let src = format!("median position in {link} over a first IK pass on the bony landmarks");
+            let mut per_trial = serde_json::Map::new();
+            for (i, t) in &medians {
+                per_trial.insert(trials[*i].name.to_string(), json!([mm(t.x), mm(t.y), mm(t.z)]));
+                let d = (t - m).norm();
+                if medians.len() > 1 && d > CLUSTER_DISAGREE_M {
+                    notes.push(format!(
+                        "cluster marker {n}: in trial {} it sits {:.0} mm from its placement in the other trials \
+                         (labels swapped, or the marker moved between sessions?)",
+                        trials[*i].name,
+                        d * 1e3
+                    ));
+                }
+            }
+            let src = if medians.len() > 1 {
+                format!(
+                    "median over the trials of the median position in {link} over a first IK pass on the bony landmarks"
+                )
+            } else {
+                format!("median position in {link} over a first IK pass on the bony landmarks")
+            };
             markers_json.insert(
                 n.clone(),
                 json!({"link": link, "offset_m": [mm(m.x), mm(m.y), mm(m.z)], "weight": cw, "source": src,
-                       "spread_m": mm(spread), "spread": "median distance from the estimate in the bone frame", "frames": v.len()}),
+                       "spread_m": mm(spread), "spread": "median distance from the estimate in the bone frame", "frames": v.len(),
+                       "per_trial_m": per_trial}),
             );
             sources.insert(n.clone(), src);
             o.insert(def(n, link, m, cw));

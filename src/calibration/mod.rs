@@ -22,7 +22,9 @@
 //!   positions, weight 0 (they have no unknowns in the IK; their residuals are reported).
 //! * **Cluster markers** (the model's UA*/FA* and the `[model.clusters]` markers): from a first
 //!   IK pass on the bony landmarks only, each marker's per-coordinate median position in its
-//!   bone frame over the frames where that bone has a pose.
+//!   bone frame over the frames where that bone has a pose, per trial; the placement is the
+//!   median over the trials (so one trial with swapped labels does not move it), and a trial
+//!   more than [`functional::CLUSTER_DISAGREE_M`] from it is named in the notes.
 //!
 //! Every value comes with its source, its spread (median absolute deviation of the per-frame
 //! values, or the median distance from the estimate) and the frames it used. Errors:

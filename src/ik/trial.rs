@@ -181,7 +181,14 @@ impl IkTotals {
                 parts.push(format!("markers present but not determining every joint in {unobs} frames"));
             }
             if !parts.is_empty() {
-                out.push(format!("{}: {}", ch.name, parts.join(", ")));
+                let arm = if ch.name.ends_with("_r") {
+                    "right arm: "
+                } else if ch.name.ends_with("_l") {
+                    "left arm: "
+                } else {
+                    ""
+                };
+                out.push(format!("{arm}chain {}: {}", ch.name, parts.join(", ")));
             }
         }
         out

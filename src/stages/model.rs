@@ -210,7 +210,7 @@ impl Stage for ModelStage {
                     for (t, m) in &skipped {
                         cal.notes.push(format!("trial {t} not used for calibration: no {}", m.join(", ")));
                     }
-                    build_model_from(&body, mc, Refinement::Functional(cal))?
+                    build_model_from(&body, mc, Refinement::Functional(Box::new(cal)))?
                 }
             }
         };
