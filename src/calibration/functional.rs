@@ -828,6 +828,34 @@ mod tests {
         assert!(e["markers"]["RAS"]["spread_m"].as_f64().unwrap() < 1e-4);
         assert_eq!(c.world_frame, THORAX_FRAME);
 
+        // Three trials, the longest with RAS and RPS swapped (more than half of all frames): the
+        // placements are still the truth's (the median over the trials, not over the pooled
+        // frames), and the notes name the odd trial.
+        let mut swapped = lab_series(900);
+        for ch in swapped.channels.iter_mut() {
+            ch.name = match ch.name.as_str() {
+                "S1:RAS" => "S1:RPS".into(),
+                "S1:RPS" => "S1:RAS".into(),
+                n => n.into(),
+            };
+        }
+        let three = [
+            CalibrationTrial { name: "t1", series: &ts, labels: &labels },
+            CalibrationTrial { name: "odd", series: &swapped, labels: &labels },
+            CalibrationTrial { name: "t3", series: &ts, labels: &labels },
+        ];
+        let c3 = functional(&start, &three, &opts).unwrap();
+        for n in ["RAS", "RPS"] {
+            let (got, want) = (c3.offsets.get(n).unwrap(), to.get(n).unwrap());
+            assert!(close(V3::from(got.offset), V3::from(want.offset), 1e-4), "{n}: {:?}", got.offset);
+            assert!(
+                c3.notes.iter().any(|x| x.contains(&format!("cluster marker {n}: in trial odd"))),
+                "{:?}",
+                c3.notes
+            );
+        }
+        assert!(!c3.notes.iter().any(|x| x.contains("in trial t1") || x.contains("RAI")), "{:?}", c3.notes);
+
         // A trial without the elbow landmarks on both sides is refused, naming them.
         let mut bad = ts.clone();
         bad.channels.retain(|ch| !ch.name.ends_with("LE"));
