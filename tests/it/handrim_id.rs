@@ -16,21 +16,25 @@
 //! rotated into the trial's median thorax frame.
 //!
 //! Offsets: the SmartWheel offsets are removed here (sin/cos/constant fit per channel on the
-//! samples where |Mz| < 0.3 N·m, propel::cycles::offsets), not by the id stage.
+//! samples where |Mz| < 0.3 N·m, propel::preprocess::wheel_offsets's fit), not by the id stage.
 
-use crate::ik_real::{Calibration, build_model, calibrate, cluster_offsets, run_pass};
 use crate::util::shared_dir;
 use nalgebra::{Matrix3, Vector3};
-use propel::cycles::offsets::{fit_offsets, subtract_offsets};
+use propel::calibration::functional::model_of;
+use propel::calibration::{CalibrationTrial, FunctionalOptions, functional};
 use propel::ik::thorax::{ISB_THORAX_MARKERS, thorax_poses, to_thorax_frame};
+use propel::ik::trial::{IkTotals, map_markers, solve_series};
+use propel::ik::{IkOptions, IkSolver};
 use propel::kinetics::energy_balance::{arm_work, rim_work};
 use propel::kinetics::handrim_load::{HubAxes, RimGeometry, Wheel, handrim_load};
 use propel::kinetics::inverse_dynamics::{HandrimInput, IdConfig, LoadInput, inverse_dynamics_with};
 use propel::model::{GRAVITY_ISB, Model};
+use propel::preprocess::wheel_offsets::{fit_offsets, subtract_offsets};
 use propel::readers::{ReadOptions, read_path};
 use propel::series::{Channel, ChannelKind, Samples, TimeSeries};
 use propel::stages::id::handrim_input_of;
 use propel::types::Side;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// README: mocap t = SmartWheel t + 1.65 s (± 0.05 s) for trial 02.
@@ -174,21 +178,26 @@ fn contact_fit(input: &HandrimInput, axes: HubAxes) -> (f64, f64, usize) {
     (median(couple), median(tangential), n)
 }
 
-/// The calibrated two-arm model of the trial (tests/it/ik_real.rs's calibration) and its
-/// angles from the library IK in the thorax frame.
-fn model_and_angles(ts: &TimeSeries) -> (Model, TimeSeries) {
-    let cal = calibrate(ts);
-    let model1 = build_model(&cal);
-    let pass1 = run_pass(&model1, ts);
-    let (cluster, _) = cluster_offsets(&model1, ts, &pass1, cal.params.cluster_weight);
-    let mut cal2 = Calibration { params: cal.params.clone(), offsets: cal.offsets.clone(), notes: vec![] };
-    for d in cluster {
-        cal2.offsets.insert(d);
-    }
-    let mut model = build_model(&cal2);
+/// The two-arm model of the trial by the library's functional calibration (fei-nta labels:
+/// R3M/R5M for the model's RM3/RM5, the 4-marker upper-arm clusters on the humerus; see
+/// docs/ik_marker_mapping.md) and its angles from the library IK in the thorax frame.
+fn model_and_angles(lab: &TimeSeries, ts: &TimeSeries) -> (Model, TimeSeries) {
+    let labels: BTreeMap<String, String> =
+        [("RM3", "R3M"), ("RM5", "R5M"), ("LM3", "L3M"), ("LM5", "L5M")].map(|(a, b)| (a.into(), b.into())).into();
+    let clusters: BTreeMap<String, Vec<String>> = [("humerus_r", "R"), ("humerus_l", "L")]
+        .map(|(link, s)| (link.to_string(), ["AS", "PS", "AI", "PI"].map(|c| format!("{s}{c}")).to_vec()))
+        .into();
+    let opts = FunctionalOptions { thorax_markers: ISB_THORAX_MARKERS, clusters: &clusters, ik: IkOptions::default() };
+    let start = propel::anthro::arm_urdf::ArmModelParams::new(propel::types::Sex::Male, 1.75, 70.0);
+    let trial = CalibrationTrial { name: "wc2", series: lab, labels: &labels };
+    let cal = functional(&start, &[trial], &opts).unwrap();
+    let mut model = model_of(&cal.params, &cal.offsets).unwrap();
     model.set_gravity(Vector3::from(GRAVITY_ISB));
-    let pass2 = run_pass(&model, ts);
-    (model, pass2.out)
+    let map = map_markers(&model, ts, &labels);
+    let mut solver = IkSolver::new(&model, IkOptions::default());
+    let mut totals = IkTotals::default();
+    let out = solve_series(&mut solver, ts, &map, &mut totals).unwrap();
+    (model, out)
 }
 
 /// Per frame, the power (W) the thorax frame's motion in the chair frame puts through the
@@ -249,7 +258,7 @@ fn fei_nta_trial_02_handrim_energy_balance() {
     let rec = read_path(&dir.join("wc2.trc"), &ReadOptions::default()).unwrap();
     let lab = rec.stream("markers").unwrap().clone();
     let ts = to_thorax_frame(&lab, ISB_THORAX_MARKERS).unwrap();
-    let (model, q) = model_and_angles(&ts);
+    let (model, q) = model_and_angles(&lab, &ts);
     let thorax = Some(ISB_THORAX_MARKERS.map(String::from));
     let cfg = IdConfig::default();
 
