@@ -10,6 +10,7 @@ use crate::ik::trial::{IkTotals, map_markers, marker_label, solve_series};
 use crate::ik::{IkOptions, IkSolver};
 use crate::model::Model;
 use crate::series::{Channel, ChannelKind, Samples, TimeSeries};
+use crate::signal::window::median;
 use crate::types::Side;
 use nalgebra::{Matrix4, Vector3, Vector4};
 use serde_json::json;
@@ -125,16 +126,6 @@ pub fn sphere_fit(pts: &[V3]) -> Option<(V3, f64, f64)> {
     }
     let res = median(pts.iter().map(|p| ((p - m - c).norm() - r).abs()).collect());
     Some((c + m, r, res))
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 /// Median and median absolute deviation.

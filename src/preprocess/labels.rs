@@ -27,6 +27,7 @@
 //! Positions in m; the report in mm.
 
 use crate::series::{Samples, TimeSeries};
+use crate::signal::window::median;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -145,16 +146,6 @@ fn permutations(k: usize) -> Vec<Vec<usize>> {
 
 fn dist(p: [f64; 3], q: [f64; 3]) -> f64 {
     ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 /// The group's positions in `ts` (None for a label the trial lacks).

@@ -1,4 +1,4 @@
-//! A time window of a uniformly sampled signal: [`range_over`].
+//! A time window of a uniformly sampled signal: [`range_over`]; the NaN-skipping [`median`].
 
 /// Min and max of `x` (sampled at `rate_hz` Hz from `start_s` s) over the samples with
 /// `t0_s <= t <= t1_s` (s); NaN when any of them is NaN, or when there is none.
@@ -32,5 +32,27 @@ mod tests {
         let mut y = x.clone();
         y[4] = f64::NAN;
         assert!(range_over(&y, 10.0, 0.0, 0.25, 1.05).1.is_nan());
+    }
+}
+
+/// Median of the finite values (mean of the two middle ones for an even count); NaN when there
+/// are none.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+#[cfg(test)]
+mod median_tests {
+    #[test]
+    fn median_skips_nan_and_averages_the_middle_pair() {
+        assert_eq!(super::median(vec![3.0, f64::NAN, 1.0, 2.0]), 2.0);
+        assert_eq!(super::median(vec![4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(super::median(vec![f64::NAN]).is_nan());
     }
 }
