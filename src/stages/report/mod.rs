@@ -243,8 +243,8 @@ impl Stage for ReportStage {
             title: format!("{id}: {} propulsion report", if lever { "lever" } else { "handrim" }),
             facts: vec![
                 format!(
-                    "{}Best criterion I = {} J/m ({best_alg}, seed {})",
-                    if lever { "" } else { "Simulated lever chair for this subject: " },
+                    "{} criterion I = {} J/m ({best_alg}, seed {})",
+                    if lever { "Best" } else { "Simulated lever chair for this subject: best" },
                     f(&best_i),
                     opt["seed"]
                 ),
