@@ -136,21 +136,39 @@ fn rel(cfg: &Config, p: &Path) -> String {
     p.strip_prefix(&cfg.root).unwrap_or(p).to_string_lossy().replace('\\', "/")
 }
 
-/// Current input records of a plan. Missing inputs are reported by name.
-fn input_records(cfg: &Config, plan: &Plan, hasher: &mut Hasher) -> Result<BTreeMap<String, FileRecord>, Vec<String>> {
+/// An input of a plan that cannot be hashed now.
+#[derive(Debug, thiserror::Error)]
+enum InputProblem {
+    #[error("input {0} does not exist")]
+    Missing(String),
+    #[error("input {key}: {source}")]
+    Unreadable { key: String, source: std::io::Error },
+}
+
+/// Current input records of a plan; every input that is missing or unreadable is reported.
+fn input_records(
+    cfg: &Config,
+    plan: &Plan,
+    hasher: &mut Hasher,
+) -> Result<BTreeMap<String, FileRecord>, Vec<InputProblem>> {
     let mut out = BTreeMap::new();
-    let mut missing = Vec::new();
+    let mut problems = Vec::new();
     for p in &plan.inputs {
         let key = rel(cfg, p);
         match hasher.record(&key, p) {
             Ok(Some(r)) => {
                 out.insert(key, r);
             }
-            Ok(None) => missing.push(format!("input {key} does not exist")),
-            Err(e) => missing.push(format!("input {key}: {e}")),
+            Ok(None) => problems.push(InputProblem::Missing(key)),
+            Err(source) => problems.push(InputProblem::Unreadable { key, source }),
         }
     }
-    if missing.is_empty() { Ok(out) } else { Err(missing) }
+    if problems.is_empty() { Ok(out) } else { Err(problems) }
+}
+
+/// The problems as lines.
+fn lines(problems: &[InputProblem]) -> Vec<String> {
+    problems.iter().map(ToString::to_string).collect()
 }
 
 /// A stage's plan with the records of its inputs as they are now.
@@ -171,7 +189,7 @@ fn evaluate(
     let inputs = match input_records(cfg, &plan, hasher) {
         Ok(i) => i,
         Err(m) => {
-            let f = if record.is_some() { Freshness::Stale(m) } else { Freshness::NeverRun };
+            let f = if record.is_some() { Freshness::Stale(lines(&m)) } else { Freshness::NeverRun };
             return (f, Some((plan, BTreeMap::new())));
         }
     };
@@ -239,7 +257,7 @@ fn execute(step: &dyn Step, cfg: &Config, plan: Plan, manifest: &mut Manifest, h
     // Hash the inputs as they are before the run; a missing input fails the stage.
     let inputs = match input_records(cfg, &plan, hasher) {
         Ok(i) => i,
-        Err(m) => return fail(step, cfg, &plan, BTreeMap::new(), manifest, m.join("; ")),
+        Err(m) => return fail(step, cfg, &plan, BTreeMap::new(), manifest, lines(&m).join("; ")),
     };
     let mut outs = Outputs::default();
     let result = step.run(&Inputs::new(&plan), &mut outs);
