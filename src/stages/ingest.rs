@@ -32,6 +32,24 @@ fn facts_json(rec: &Recording) -> serde_json::Value {
     })
 }
 
+/// Reads a force file: the recording and its first stream named one of `names` (`missing`: the
+/// error when there is none).
+fn force_stream(
+    path: &std::path::Path,
+    opts: &ReadOptions,
+    names: &[&str],
+    missing: &str,
+) -> Result<(crate::series::Recording, crate::series::TimeSeries), StageError> {
+    let rec = readers::read_path(path, opts)?;
+    let ts = rec
+        .streams
+        .iter()
+        .find(|s| names.contains(&s.name.as_str()))
+        .cloned()
+        .ok_or_else(|| StageError::content(path, missing))?;
+    Ok((rec, ts))
+}
+
 impl Stage for Ingest {
     fn name(&self) -> &'static str {
         STAGE
@@ -87,13 +105,8 @@ impl Stage for Ingest {
             }
             if let Some(f) = &t.forces {
                 let path = inputs.path(cfg.resolve(f))?;
-                let rec = readers::read_path(&path, &opts)?;
-                let mut kinetics = rec
-                    .streams
-                    .iter()
-                    .find(|s| s.name == "lever" || s.name == "kinetics")
-                    .cloned()
-                    .ok_or_else(|| StageError::content(&path, "no force data in this file"))?;
+                let (rec, mut kinetics) =
+                    force_stream(&path, &opts, &["lever", "kinetics"], "no force data in this file")?;
                 if let Some(side) = t.force_side {
                     kinetics.meta.insert("side".into(), side.name().to_string());
                 }
@@ -104,11 +117,8 @@ impl Stage for Ingest {
             }
             if let Some(b) = &t.offsets_from {
                 let path = inputs.path(cfg.resolve(b))?;
-                let rec = readers::read_path(&path, &opts)?;
-                let mut kinetics = rec
-                    .stream("kinetics")
-                    .cloned()
-                    .ok_or_else(|| StageError::content(&path, "offsets_from: no SmartWheel kinetics in this file"))?;
+                let (rec, mut kinetics) =
+                    force_stream(&path, &opts, &["kinetics"], "offsets_from: no SmartWheel kinetics in this file")?;
                 tag(&mut kinetics, ctx, t);
                 out.write_timeseries(baseline(ctx, &t.name), &kinetics)?;
                 seen.insert("offsets_from".into(), facts_json(&rec));

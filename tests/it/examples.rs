@@ -5,6 +5,7 @@
 //! ../shared are made absolute so the project can run in a scratch folder.
 
 use crate::util::{pipeline, scratch, shared_dir, text};
+use propel::signal::window::median;
 use propel::tables::Table;
 use std::path::{Path, PathBuf};
 
@@ -101,12 +102,6 @@ fn frame_rms(ik: &propel::series::TimeSeries, markers: &[String]) -> Vec<f64> {
             if v.is_empty() { f64::NAN } else { (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt() }
         })
         .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
 }
 
 /// The fei-nta recordings (markers with a moving trunk, no static trial; day 2 with a SmartWheel)

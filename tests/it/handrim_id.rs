@@ -32,6 +32,7 @@ use propel::model::{GRAVITY_ISB, Model};
 use propel::preprocess::wheel_offsets::{fit_offsets, subtract_offsets};
 use propel::readers::{ReadOptions, read_path};
 use propel::series::{Channel, ChannelKind, Samples, TimeSeries};
+use propel::signal::window::median;
 use propel::stages::id::handrim_input_of;
 use propel::types::Side;
 use std::collections::BTreeMap;
@@ -123,12 +124,6 @@ fn pushes(mz: &[f64], rate: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
-}
-
 fn present(ts: &TimeSeries, name: &str, i: usize) -> bool {
     ts.channel(name).is_some_and(|c| c.samples.present(i))
 }
@@ -176,6 +171,19 @@ fn contact_fit(input: &HandrimInput, axes: HubAxes) -> (f64, f64, usize) {
     }
     let n = couple.len();
     (median(couple), median(tangential), n)
+}
+
+/// The hand's load at its rim contact point at frame `i` of a handrim input (its own geometry).
+fn contact_load(input: &HandrimInput, i: usize) -> propel::kinetics::handrim_load::RimContact {
+    let wheel = Wheel { hub: Vector3::from(input.hub[i]), axes: input.axes[i] };
+    handrim_load(
+        input.force_hub[i],
+        input.moment_hub[i],
+        &wheel,
+        input.side,
+        &input.geometry,
+        Vector3::from(input.hand[i]),
+    )
 }
 
 /// The two-arm model of the trial by the library's functional calibration (fei-nta labels:
@@ -227,15 +235,7 @@ fn transport_power(lab: &TimeSeries, input: &HandrimInput, poses: &[Option<prope
             let (Some((r0, o0)), Some((r, o)), Some((r1, o1))) = (rel[i - h], rel[i], rel[i + h]) else {
                 return f64::NAN;
             };
-            let wheel = Wheel { hub: Vector3::from(input.hub[i]), axes: input.axes[i] };
-            let rc = handrim_load(
-                input.force_hub[i],
-                input.moment_hub[i],
-                &wheel,
-                input.side,
-                &input.geometry,
-                Vector3::from(input.hand[i]),
-            );
+            let rc = contact_load(input, i);
             if !rc.is_finite() {
                 return f64::NAN;
             }
@@ -390,15 +390,7 @@ fn fei_nta_trial_02_handrim_energy_balance() {
                 return f64::NAN;
             }
             let v = (Vector3::from(input.hand[i + 3]) - Vector3::from(input.hand[i - 3])) * (lab.rate_hz / 6.0);
-            let wheel = Wheel { hub: Vector3::from(input.hub[i]), axes: input.axes[i] };
-            let rc = handrim_load(
-                input.force_hub[i],
-                input.moment_hub[i],
-                &wheel,
-                input.side,
-                &input.geometry,
-                Vector3::from(input.hand[i]),
-            );
+            let rc = contact_load(input, i);
             Vector3::from(rc.load.force).dot(&v)
         })
         .collect();

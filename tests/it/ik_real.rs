@@ -24,6 +24,7 @@ use propel::ik::{IkOptions, IkSolver};
 use propel::model::Model;
 use propel::readers::{ReadOptions, read_path};
 use propel::series::{Samples, TimeSeries};
+use propel::signal::window::median;
 use propel::types::{Sex, Side};
 use std::collections::BTreeMap;
 
@@ -91,16 +92,6 @@ fn v3(p: [f64; 3]) -> Option<V3> {
 
 fn at(ts: &TimeSeries, name: &str, i: usize) -> Option<V3> {
     v3(points(ts, name)[i])
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 fn percentile(mut v: Vec<f64>, p: f64) -> f64 {

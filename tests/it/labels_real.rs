@@ -8,15 +8,10 @@
 
 use crate::util::{pipeline, scratch, shared_dir, text};
 use propel::parquet_io::read_timeseries;
+use propel::signal::window::median;
 
 const LEFT: [&str; 6] = ["LAS", "LPS", "LAI", "LPI", "LLE", "LME"];
 const RIGHT: [&str; 6] = ["RAS", "RPS", "RAI", "RPI", "RLE", "RME"];
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-}
 
 /// Per pair (i < j), the median over frames with both markers of their distance, mm.
 fn matrix(path: &std::path::Path, labels: &[&str]) -> Vec<f64> {
