@@ -76,6 +76,23 @@ pub const TORQUE_LIMIT_WRIST_NM: f64 = 10.0;
 pub const SIM_LEVER_RANGE_DEG: [f64; 2] = [-5.0, 55.0];
 pub const SIM_CYCLE_TIME_S: f64 = 0.6;
 
+/// The paper's lever angle of propel's: degrees, **positive = handle tilted backward** (towards
+/// the user), from propel's θ in rad, positive = handle forward (src/sim/plant.rs). The paper
+/// does not state its sign; it is read from its text and the geometry (docs/lever-sign.md):
+/// its Fig. 5 motion, −5°…55°, is "distorted when the lever is tilted backward at more than
+/// 40°", so the large angles are backward; and in the paper's seating (upper arm vertical,
+/// elbow at 90° holding the upright lever) a handle 55° forward of a 0.375 m lever is beyond the
+/// reach of a 1.71 m subject's arm with the trunk fixed, while 55° backward is a comfortable arc.
+pub fn paper_lever_deg(theta_rad: f64) -> f64 {
+    -theta_rad.to_degrees()
+}
+
+/// propel's lever angle (rad, positive = handle forward) of the paper's (degrees, positive =
+/// backward): the inverse of [`paper_lever_deg`].
+pub fn propel_lever_rad(paper_deg: f64) -> f64 {
+    -paper_deg.to_radians()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -62,6 +62,14 @@ pub struct GaConfig {
     pub gaussian_sigma: f64,
     /// Best individuals copied unchanged into the next generation (default 2).
     pub elites: usize,
+    /// Stop rule (for either algorithm, on its history): stop once the best-so-far improved by
+    /// less than `stop_rel_improvement` (relative) over the last `stop_window` generations, but
+    /// not before `stop_min_generations`; `generations` stays the cap. 0 = off (default 0).
+    pub stop_window: usize,
+    /// Relative improvement over the window below which the search stops (default 0.005).
+    pub stop_rel_improvement: f64,
+    /// Generations before the stop rule applies (default 30).
+    pub stop_min_generations: usize,
 }
 
 impl Default for GaConfig {
@@ -79,6 +87,9 @@ impl Default for GaConfig {
             mutation_eta: 20.0,
             gaussian_sigma: 0.05,
             elites: 2,
+            stop_window: 0,
+            stop_rel_improvement: 0.005,
+            stop_min_generations: 30,
         }
     }
 }
@@ -102,7 +113,11 @@ impl GaConfig {
         if self.elites >= self.population {
             return bad("elites", format!("{} must be < population ({})", self.elites, self.population));
         }
-        for (k, v) in [("crossover_prob", self.crossover_prob), ("mutation_prob", self.mutation_prob)] {
+        for (k, v) in [
+            ("crossover_prob", self.crossover_prob),
+            ("mutation_prob", self.mutation_prob),
+            ("stop_rel_improvement", self.stop_rel_improvement),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(k, format!("{v} must be within 0..1"));
             }

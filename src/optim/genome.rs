@@ -99,9 +99,12 @@ pub struct GeneConfig {
     pub p: GeneRange,
     /// Optimise the phase-switch lever angles too (default true).
     pub optimize_switch: bool,
-    /// Lever angle where the push starts, rad (default −0.6 .. 0, linear).
+    /// Lever angle where the push starts, rad (default −1.2 .. 0, linear; propel's convention,
+    /// positive = handle forward). Wide enough for the paper's Fig. 5 motion, −5°…55° in its
+    /// convention (positive = backward: [`crate::paper::paper_lever_deg`]), i.e. θ from −0.96 to
+    /// +0.09 rad, and for the sample's measured ±16°.
     pub push_at_rad: GeneRange,
-    /// Lever angle where the recovery starts, rad (default 0 .. 0.9, linear).
+    /// Lever angle where the recovery starts, rad (default −0.6 .. 0.9, linear).
     pub recovery_at_rad: GeneRange,
     /// One gene set for both arms (default true; see the module docs).
     pub mirror_arms: bool,
@@ -116,8 +119,8 @@ impl Default for GeneConfig {
             c: GeneRange::new(-20.0, -0.005, Scale::Log),
             p: GeneRange::new(-300.0, 300.0, Scale::Linear),
             optimize_switch: true,
-            push_at_rad: GeneRange::new(-0.6, 0.0, Scale::Linear),
-            recovery_at_rad: GeneRange::new(0.0, 0.9, Scale::Linear),
+            push_at_rad: GeneRange::new(-1.2, 0.0, Scale::Linear),
+            recovery_at_rad: GeneRange::new(-0.6, 0.9, Scale::Linear),
             mirror_arms: true,
         }
     }

@@ -20,6 +20,7 @@ pub mod config;
 pub mod ga;
 pub mod genome;
 pub mod problem;
+pub mod scenario;
 pub mod setup;
 pub mod tune;
 
@@ -156,12 +157,43 @@ impl Search {
         self.history.last().map_or(0, |r| r.evaluations)
     }
 
-    /// True when the budget (or, for the GA, the generations; for CMA-ES, the restarts) is spent.
+    /// True when the budget (or, for the GA, the generations; for CMA-ES, the restarts) is spent,
+    /// or the stop rule holds ([`Search::stalled`]).
     pub fn done(&self) -> bool {
-        match &self.state {
-            SearchState::Start => false,
+        let spent = match &self.state {
+            SearchState::Start => return false,
             SearchState::Ga(s) => s.generation >= self.ga.generations,
             SearchState::Cmaes(s) => s.exhausted || s.evaluations >= self.budget,
+        };
+        spent || self.stalled()
+    }
+
+    /// The stop rule of `[optimize.ga]` (`stop_window`, `stop_rel_improvement`,
+    /// `stop_min_generations`): the best-so-far improved by less than the relative amount over the
+    /// last window of generations. Always false with `stop_window = 0`.
+    pub fn stalled(&self) -> bool {
+        let (w, h) = (self.ga.stop_window, &self.history);
+        if w == 0 || h.len() <= w.max(self.ga.stop_min_generations) {
+            return false;
+        }
+        let (old, new) = (h[h.len() - 1 - w].best_so_far, h[h.len() - 1].best_so_far);
+        old.is_finite() && new.is_finite() && old - new <= self.ga.stop_rel_improvement * old.abs()
+    }
+
+    /// Why the search ended (for the reports): the stop rule, the generation cap or the budget.
+    pub fn stop_reason(&self) -> String {
+        let gens = self.history.last().map_or(0, |r| r.generation);
+        if self.stalled() {
+            format!(
+                "stopped at generation {gens}: best improved by less than {:.2} % over the last {} generations",
+                100.0 * self.ga.stop_rel_improvement,
+                self.ga.stop_window
+            )
+        } else {
+            match self.algorithm {
+                Algorithm::Ga => format!("generation cap ({gens} of {})", self.ga.generations),
+                Algorithm::Cmaes => format!("budget or restarts spent after {} evaluations", self.evaluations()),
+            }
         }
     }
 
@@ -312,5 +344,42 @@ mod tests {
             assert!(h.windows(2).all(|w| w[1].best_so_far <= w[0].best_so_far));
             assert!(straight.evaluations() >= 12 * 16 - 2 * 15 || alg == Algorithm::Cmaes);
         }
+    }
+
+    /// The stop rule: on a function the GA cannot improve (constant) the search ends after
+    /// `stop_min_generations` + a window; on one it keeps improving it runs to the generation cap;
+    /// with `stop_window = 0` it always runs to the cap.
+    #[test]
+    fn stop_rule_ends_a_stalled_search_and_not_an_improving_one() {
+        let flat = |xs: &[Vec<f64>]| -> Vec<f64> { xs.iter().map(|_| 1.0).collect() };
+        let bowl = |xs: &[Vec<f64>]| -> Vec<f64> {
+            xs.iter().map(|x| x.iter().map(|v| (v - 0.37).powi(2)).sum::<f64>() + 1e-9).collect()
+        };
+        let ga = ga::GaConfig {
+            population: 12,
+            generations: 60,
+            stop_window: 5,
+            stop_rel_improvement: 0.01,
+            stop_min_generations: 10,
+            ..Default::default()
+        };
+        let init = initial_population(6, 12, None, 0.0, 4);
+        let run = |ga: ga::GaConfig, f: &BatchEval| {
+            let mut s = Search::new(Algorithm::Ga, 4, ga, cmaes::CmaesConfig::default(), init.clone());
+            while !s.done() {
+                s.step(f);
+            }
+            s
+        };
+        let s = run(ga.clone(), &flat);
+        assert_eq!(s.history.last().unwrap().generation, 10, "{}", s.stop_reason());
+        assert!(s.stop_reason().starts_with("stopped at generation 10"), "{}", s.stop_reason());
+        let s = run(ga::GaConfig { stop_window: 0, ..ga.clone() }, &flat);
+        assert_eq!(s.history.last().unwrap().generation, 60);
+        // A bowl from a uniform start keeps improving by more than 1 % per 5 generations for a while;
+        // the search must not stop at the first check, and ends by the rule or the cap.
+        let s = run(ga, &bowl);
+        let g = s.history.last().unwrap().generation;
+        assert!(g > 10, "stopped at {g}: {}", s.stop_reason());
     }
 }

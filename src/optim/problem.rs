@@ -12,7 +12,9 @@
 //! * the simulation diverged (non-finite state): 10 · `penalty`.
 //!
 //! Optional terms added to a valid I: `speed_weight` · (mean speed − `target_speed_m_s`)²
-//! (J/m per (m/s)², off when the weight is 0) and `periodicity_weight` · the RMS difference (rad)
+//! (J/m per (m/s)², off when the weight is 0), `wheel_rate_weight` · (mean wheel rate −
+//! `target_wheel_rate_rad_s`)² (J/m per (rad/s)²: the experiment's speed display, whose target
+//! was a wheel rate) and `periodicity_weight` · the RMS difference (rad)
 //! between the joint angles at the last two push onsets (a periodic gait repeats its posture).
 //!
 //! The cost in the numerator is selectable: `work_per_distance` (the paper's ∫Σ|τθ̇|dt / D),
@@ -54,7 +56,10 @@ pub struct ObjectiveConfig {
     pub cost: Cost,
     /// Least forward distance over the horizon for a valid motion, m (default 0.02).
     pub min_distance_m: f64,
-    /// Completed push/recovery cycles required (default 1).
+    /// Completed push/recovery cycles required within the horizon (default 1). The start counts
+    /// as a push onset, so n cycles need the (n+1)-th onset before the horizon ends: the mean
+    /// cycle is then at most horizon / n (2 in a 1 s horizon caps it at 0.5 s). Where the intent
+    /// is a motion that keeps cycling, `periodicity_weight` says so without the cap.
     pub min_cycles: usize,
     /// Fitness of a failure, in the cost's unit (default 1e5).
     pub penalty: f64,
@@ -62,6 +67,10 @@ pub struct ObjectiveConfig {
     pub target_speed_m_s: f64,
     /// Weight of the squared speed error (default 0: off).
     pub speed_weight: f64,
+    /// Target mean wheel rate over the horizon, rad/s (used when `wheel_rate_weight` > 0).
+    pub target_wheel_rate_rad_s: f64,
+    /// Weight of the squared wheel-rate error, J/m per (rad/s)² (default 0: off).
+    pub wheel_rate_weight: f64,
     /// Weight of the posture difference between the last two push onsets, per rad (default 0: off).
     pub periodicity_weight: f64,
 }
@@ -75,6 +84,8 @@ impl Default for ObjectiveConfig {
             penalty: 1e5,
             target_speed_m_s: 0.0,
             speed_weight: 0.0,
+            target_wheel_rate_rad_s: 0.0,
+            wheel_rate_weight: 0.0,
             periodicity_weight: 0.0,
         }
     }
@@ -91,6 +102,8 @@ impl ObjectiveConfig {
         pos("target_speed_m_s", self.target_speed_m_s)?;
         pos("speed_weight", self.speed_weight)?;
         pos("periodicity_weight", self.periodicity_weight)?;
+        pos("target_wheel_rate_rad_s", self.target_wheel_rate_rad_s)?;
+        pos("wheel_rate_weight", self.wheel_rate_weight)?;
         if self.min_distance_m <= 0.0 {
             return Err(SettingError::new(key("min_distance_m"), format!("{} must be > 0 m", self.min_distance_m)));
         }
@@ -120,6 +133,12 @@ pub struct Evaluation {
     /// Mean time between push onsets (the start counts when it is a push), s; NaN without a
     /// completed cycle.
     pub cycle_time_s: f64,
+    /// Share of the completed cycles spent in the push phase, 0..1 (NaN without a cycle).
+    #[serde(default)]
+    pub push_fraction: f64,
+    /// Mean wheel rate over the horizon, rad/s.
+    #[serde(default)]
+    pub mean_wheel_rate_rad_s: f64,
     pub diverged: bool,
 }
 
@@ -150,6 +169,12 @@ struct FitnessObserver {
     q_last_onset: Vec<f64>,
     lever_lo: f64,
     lever_hi: f64,
+    /// Time in the push phase since the first onset (pending) and up to the last onset (s).
+    push_pending_s: f64,
+    push_in_cycles_s: f64,
+    last_t: f64,
+    wheel_first: f64,
+    wheel_last: f64,
 }
 
 impl FitnessObserver {
@@ -163,15 +188,32 @@ impl FitnessObserver {
             q_last_onset: vec![f64::NAN; n],
             lever_lo: f64::INFINITY,
             lever_hi: f64::NEG_INFINITY,
+            push_pending_s: 0.0,
+            push_in_cycles_s: 0.0,
+            last_t: 0.0,
+            wheel_first: f64::NAN,
+            wheel_last: f64::NAN,
         }
     }
 }
 
 impl StepObserver for FitnessObserver {
     fn control(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase) {
+        // Push time between onsets: the interval since the previous step counts as the phase
+        // the controller was in during it.
+        if self.n_onsets > 0 && self.last_phase == Phase::Push {
+            self.push_pending_s += state.t - self.last_t;
+        }
+        self.last_t = state.t;
+        if k == 0 {
+            self.wheel_first = state.wheel_angle;
+        }
+        self.wheel_last = state.wheel_angle;
         // Push onsets, the start counted when the run starts in a push (the start posture has
         // the levers at the back, at rest: the start of a cycle).
         if phase == Phase::Push && (self.last_phase == Phase::Recovery || k == 0) {
+            self.push_in_cycles_s += self.push_pending_s;
+            self.push_pending_s = 0.0;
             if self.n_onsets < MAX_ONSETS {
                 self.onsets[self.n_onsets] = state.t;
             }
@@ -213,6 +255,8 @@ impl Problem<'_> {
             lever_min_rad: f64::NAN,
             lever_max_rad: f64::NAN,
             cycle_time_s: f64::NAN,
+            push_fraction: f64::NAN,
+            mean_wheel_rate_rad_s: 0.0,
             diverged: true,
         };
         let (Ok(mut plant), Ok(mut ctrl)) =
@@ -228,8 +272,19 @@ impl Problem<'_> {
         if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
             return e;
         }
-        let FitnessObserver { meter, onsets, n_onsets, q_prev_onset, q_last_onset, lever_lo: lo, lever_hi: hi, .. } =
-            obs;
+        let FitnessObserver {
+            meter,
+            onsets,
+            n_onsets,
+            q_prev_onset,
+            q_last_onset,
+            lever_lo: lo,
+            lever_hi: hi,
+            push_in_cycles_s,
+            wheel_first,
+            wheel_last,
+            ..
+        } = obs;
         e.diverged = false;
         e.distance_m = meter.distance_m;
         e.work_abs_j = meter.work_abs_j;
@@ -242,7 +297,12 @@ impl Problem<'_> {
         let m = n_onsets.min(MAX_ONSETS);
         if m >= 2 {
             e.cycle_time_s = (onsets[m - 1] - onsets[0]) / (m - 1) as f64;
+            if n_onsets <= MAX_ONSETS {
+                e.push_fraction = push_in_cycles_s / (onsets[m - 1] - onsets[0]);
+            }
         }
+        let duration = meter.duration_s.max(dt);
+        e.mean_wheel_rate_rad_s = (wheel_last - wheel_first) / duration;
         let numerator = match self.objective.cost {
             Cost::WorkPerDistance => e.work_abs_j,
             Cost::PositiveWorkPerDistance => e.work_positive_j,
@@ -258,6 +318,9 @@ impl Problem<'_> {
             if o.speed_weight > 0.0 {
                 let v = e.distance_m / meter.duration_s.max(dt);
                 f += o.speed_weight * (v - o.target_speed_m_s).powi(2);
+            }
+            if o.wheel_rate_weight > 0.0 {
+                f += o.wheel_rate_weight * (e.mean_wheel_rate_rad_s - o.target_wheel_rate_rad_s).powi(2);
             }
             if o.periodicity_weight > 0.0 && n_onsets >= 2 {
                 let ss: f64 = q_prev_onset.iter().zip(&q_last_onset).map(|(a, b)| (a - b).powi(2)).sum();

@@ -32,12 +32,20 @@ pub struct Setup {
 
 impl Setup {
     /// The set-up of `model` in `plant`: both levers at `start_lever_rad` (rad) at rest, the
+    /// wheel turning at `start_wheel_rate_rad_s` (rad/s; the levers' clutches free), the
     /// hand-tuned set for this plant with the joint-torque `limits` ([min, max] N·m per model
     /// joint, in model order).
-    pub fn new(model: Model, plant: PlantParams, start_lever_rad: f64, limits: &[[f64; 2]]) -> Result<Setup, SimError> {
+    pub fn new(
+        model: Model,
+        plant: PlantParams,
+        start_lever_rad: f64,
+        start_wheel_rate_rad_s: f64,
+        limits: &[[f64; 2]],
+    ) -> Result<Setup, SimError> {
         let mut p = Plant::new(&model, plant.clone())?;
         let (mut cp, st) = hand_tuned(&mut p, &model)?;
-        let start = p.initial_state([start_lever_rad; 2], &st.q)?;
+        let mut start = p.initial_state([start_lever_rad; 2], &st.q)?;
+        start.wheel_rate = start_wheel_rate_rad_s;
         cp.limits = limits.to_vec();
         Ok(Setup { model, plant, start, hand_tuned: cp })
     }
@@ -80,11 +88,11 @@ pub fn run_search<E>(
 }
 
 /// The start points of a search: the GA's initial population (or CMA-ES's mean first). With
-/// `init = "hand_tuned"` the population spreads around `seeds[0]` by `init_spread` and holds the
-/// other seeds as they are; with `init = "random"` it is uniform in the unit cube.
-pub fn start_points(cfg: &OptimizeConfig, genome: &Genome, seeds: &[Vec<f64>], seed: u64) -> Vec<Vec<f64>> {
+/// `Init::HandTuned` the population spreads around `seeds[0]` by `init_spread` and holds the
+/// other seeds as they are; with `Init::Random` it is uniform in the unit cube (the gene bounds).
+pub fn start_points(cfg: &OptimizeConfig, init: Init, genome: &Genome, seeds: &[Vec<f64>], seed: u64) -> Vec<Vec<f64>> {
     let d = genome.len();
-    match cfg.init {
+    match init {
         Init::Random => initial_population(d, cfg.ga.population, None, 0.0, seed),
         Init::HandTuned => {
             let mut pop =
@@ -97,17 +105,19 @@ pub fn start_points(cfg: &OptimizeConfig, genome: &Genome, seeds: &[Vec<f64>], s
     }
 }
 
-/// The convergence table of several searches (with each search's seed): one row per search and
-/// generation (`algorithm, seed, restart, generation, evaluations, best_so_far, best, mean,
-/// worst, sigma`), fitness in the cost's unit.
-pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
+/// The convergence table of several searches (each labelled, with its start and seed): one row
+/// per search and generation (`algorithm, start, seed, restart, generation, evaluations,
+/// best_so_far, best, mean, worst, sigma`), fitness in the cost's unit.
+pub fn convergence_table(searches: &[(&str, &str, &Search)]) -> Table {
     let mut t = Table::new("optimizer convergence");
     let mut alg = Vec::new();
+    let mut starts = Vec::new();
     let mut seeds = Vec::new();
     let mut cols: [Vec<f64>; 8] = Default::default();
-    for (label, s) in searches {
+    for (label, start, s) in searches {
         for r in &s.history {
             alg.push(label.to_string());
+            starts.push(start.to_string());
             seeds.push(s.seed as i64);
             let v = [
                 r.restart as f64,
@@ -127,6 +137,7 @@ pub fn convergence_table(searches: &[(&str, &Search)]) -> Table {
     let names = ["restart", "generation", "evaluations", "best_so_far", "best", "mean", "worst", "sigma"];
     // Columns of equal length by construction: adding them cannot fail.
     let _ = t.add_text("algorithm", alg);
+    let _ = t.add_text("start", starts);
     let _ = t.add_int("seed", seeds);
     for (n, c) in names.iter().zip(cols) {
         let _ = t.add_float(n, c);
@@ -143,20 +154,64 @@ pub fn replay(setup: &Setup, params: &ControllerParams, seconds: f64) -> Result<
     simulate(&mut plant, &mut ctrl, &mut state, seconds, every)
 }
 
-/// Lever range and cycles of a replayed trajectory: (min, max) of the right lever (rad), the mean
-/// time between push onsets (s; the start counts when it is a push; NaN without a completed cycle)
-/// and the number of completed cycles.
-pub fn replay_metrics(ts: &TimeSeries) -> (f64, f64, f64, usize) {
+/// What a replayed trajectory did (SI; propel's lever convention, positive = handle forward).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ReplayMetrics {
+    /// Range of the right lever, rad.
+    pub lever_min_rad: f64,
+    pub lever_max_rad: f64,
+    /// Mean time between push onsets, s (the start counts when it is a push; NaN without a
+    /// completed cycle).
+    pub cycle_time_s: f64,
+    /// Completed push/recovery cycles.
+    pub cycles: usize,
+    /// Share of the completed cycles in the push phase, % (NaN without a cycle).
+    pub push_percent: f64,
+    /// Mean wheel rate over the trajectory, rad/s.
+    pub mean_wheel_rate_rad_s: f64,
+    /// Time of the last phase switch (or 0), s, and the trajectory's end, s.
+    pub last_switch_s: f64,
+    pub end_s: f64,
+    /// The motion stopped cycling: no completed cycle, or no phase switch in the last
+    /// max(1 s, 2 cycle times) of the trajectory.
+    pub stalled: bool,
+}
+
+/// [`ReplayMetrics`] of a trajectory of [`crate::sim::run::simulate`] (`lever_angle_r`, `phase`,
+/// `wheel_angle`).
+pub fn replay_metrics(ts: &TimeSeries) -> ReplayMetrics {
     let (lever, phase) = (ts.scalar("lever_angle_r").unwrap_or(&[]), ts.scalar("phase").unwrap_or(&[]));
     let (lo, hi) = lever.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
     let dt = 1.0 / ts.rate_hz;
-    let onsets: Vec<f64> = (0..phase.len())
-        .filter(|&i| phase[i] == 1.0 && (i == 0 || phase[i - 1] == 0.0))
-        .map(|i| i as f64 * dt)
-        .collect();
+    let onsets: Vec<usize> = (0..phase.len()).filter(|&i| phase[i] == 1.0 && (i == 0 || phase[i - 1] == 0.0)).collect();
     let cycles = onsets.len().saturating_sub(1);
-    let ct = if cycles > 0 { (onsets[cycles] - onsets[0]) / cycles as f64 } else { f64::NAN };
-    (lo, hi, ct, cycles)
+    let (mut ct, mut push) = (f64::NAN, f64::NAN);
+    if cycles > 0 {
+        let (a, b) = (onsets[0], onsets[cycles]);
+        ct = (b - a) as f64 * dt / cycles as f64;
+        push = 100.0 * phase[a..b].iter().filter(|&&p| p == 1.0).count() as f64 / (b - a) as f64;
+    }
+    let last_switch = (1..phase.len()).rev().find(|&i| phase[i] != phase[i - 1]).unwrap_or(0);
+    let end_s = phase.len().saturating_sub(1) as f64 * dt;
+    let last_switch_s = last_switch as f64 * dt;
+    let quiet = if ct.is_finite() { (2.0 * ct).max(1.0) } else { 1.0 };
+    let stalled = cycles == 0 || end_s - last_switch_s > quiet;
+    let wheel = ts.scalar("wheel_angle").unwrap_or(&[]);
+    let mean_wheel = match (wheel.first(), wheel.last()) {
+        (Some(a), Some(b)) if end_s > 0.0 => (b - a) / end_s,
+        _ => f64::NAN,
+    };
+    ReplayMetrics {
+        lever_min_rad: lo,
+        lever_max_rad: hi,
+        cycle_time_s: ct,
+        cycles,
+        push_percent: push,
+        mean_wheel_rate_rad_s: mean_wheel,
+        last_switch_s,
+        end_s,
+        stalled,
+    }
 }
 
 #[cfg(test)]
@@ -197,7 +252,7 @@ pub(crate) mod test_support {
     pub(crate) fn search(p: &Problem, alg: Algorithm, population: usize, generations: usize) -> Search {
         let ga = GaConfig { population, generations, ..Default::default() };
         let cfg = OptimizeConfig { ga: ga.clone(), ..Default::default() };
-        let start = start_points(&cfg, &p.genome, &[p.genome.encode(&p.base)], 11);
+        let start = start_points(&cfg, Init::HandTuned, &p.genome, &[p.genome.encode(&p.base)], 11);
         Search::new(alg, 11, ga, CmaesConfig::default(), start)
     }
 
@@ -245,5 +300,37 @@ mod tests {
         assert!(h.windows(2).all(|w| w[1].best_so_far <= w[0].best_so_far));
         assert!(out.best.cycles >= 1 && out.best.distance_m > 0.02, "{:?}", out.best);
         assert_eq!(out.best.fitness, out.search.best_f);
+    }
+
+    /// The fitness path's push share and mean wheel rate agree with the recorded trajectory of the
+    /// same parameters, counted sample by sample from its `phase` and `wheel_angle` channels; the
+    /// replay metrics of that trajectory agree too.
+    #[test]
+    fn push_share_and_wheel_rate_match_the_recorded_trajectory() {
+        use crate::sim::controller::Controller;
+        use crate::sim::plant::Plant;
+        let f = fixture();
+        let p = problem(&f, 2.0);
+        let e = p.evaluate_params(f.base.clone());
+        let mut plant = Plant::new(&f.model, f.plant.clone()).unwrap();
+        let mut ctrl = Controller::new(&f.model, f.base.clone()).unwrap();
+        let mut st = f.start.clone();
+        let r = crate::sim::run::simulate(&mut plant, &mut ctrl, &mut st, 2.0, 1).unwrap();
+        let phase = r.trajectory.scalar("phase").unwrap();
+        let wheel = r.trajectory.scalar("wheel_angle").unwrap();
+        // Onsets in the recording: samples are the states after each step, so sample k holds the
+        // phase the controller chose at step k.
+        let on: Vec<usize> = (0..phase.len()).filter(|&i| phase[i] == 1.0 && (i == 0 || phase[i - 1] == 0.0)).collect();
+        assert!(on.len() >= 3, "{e:?}");
+        let (a, b) = (on[0], on[on.len() - 1]);
+        let share = phase[a..b].iter().filter(|&&v| v == 1.0).count() as f64 / (b - a) as f64;
+        assert!((e.push_fraction - share).abs() < 2.0 / (b - a) as f64, "{} vs {share}", e.push_fraction);
+        assert!(share > 0.2 && share < 0.8);
+        let mean_rate = (wheel[wheel.len() - 1] - f.start.wheel_angle) / 2.0;
+        assert!((e.mean_wheel_rate_rad_s - mean_rate).abs() < 0.01 * mean_rate.abs() + 1e-3, "{e:?} vs {mean_rate}");
+        let m = super::replay_metrics(&r.trajectory);
+        assert!((m.push_percent / 100.0 - share).abs() < 1e-12);
+        assert_eq!(m.cycles, on.len() - 1);
+        assert!(!m.stalled);
     }
 }

@@ -50,6 +50,10 @@ pub struct TuneConfig {
     /// Add the subject's own chair to the settings when it is not among them (default true), so
     /// the recommendation is compared with the current chair re-optimised on the same budget.
     pub include_current: bool,
+    /// The optimize scenario the settings are compared under (its plant, objective, limits and
+    /// search settings; warm-started from its best) (default "measured": the experiment's
+    /// conditions; one of `[optimize] scenarios`).
+    pub scenario: String,
 }
 
 impl Default for TuneConfig {
@@ -65,6 +69,7 @@ impl Default for TuneConfig {
             init_spread: 0.03,
             seed: 1,
             include_current: true,
+            scenario: "measured".into(),
         }
     }
 }
@@ -216,14 +221,19 @@ pub fn sweep(
     grid.par_iter()
         .enumerate()
         .map(|(i, s)| {
-            let st = Setup::new(base.model.clone(), apply(&base.plant, s), o.start_lever_rad, limits)?;
+            let st = Setup::new(
+                base.model.clone(),
+                apply(&base.plant, s),
+                o.start_lever_rad,
+                o.start_wheel_rate_rad_s,
+                limits,
+            )?;
             let problem = st.problem(genome.clone(), o);
             let seed = t.seed.wrapping_add(i as u64);
             let mut ocfg = o.clone();
-            ocfg.init = Init::HandTuned;
             ocfg.init_spread = t.init_spread;
             let seeds = vec![neighbour.to_vec(), genome.encode(&st.hand_tuned)];
-            let start = start_points(&ocfg, &genome, &seeds, seed);
+            let start = start_points(&ocfg, Init::HandTuned, &genome, &seeds, seed);
             let ga = crate::optim::ga::GaConfig { generations: t.generations, ..o.ga.clone() };
             let cm = crate::optim::cmaes::CmaesConfig {
                 max_evaluations: if o.cmaes.max_evaluations > 0 {

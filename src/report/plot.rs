@@ -228,9 +228,12 @@ impl LineFigure {
             } else {
                 chart.draw_series(LineSeries::new(pts.clone(), style))?
             };
-            series
-                .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+            // An unlabelled series (a second reference line) has no legend entry.
+            if !s.label.is_empty() {
+                series
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+            }
             if s.points {
                 chart.draw_series(pts.iter().map(|p| Circle::new(*p, px(2.0), c.filled())))?;
             }

@@ -14,7 +14,7 @@
 //! config is the `[report]` section and which subject reports exist, so a change of a report
 //! option redraws it and nothing else.
 
-use super::outputs::{cycles, group, group_report::*, report};
+use super::outputs::{cycles, group, group_report::*, optimize, report, validate};
 use super::{GroupCtx, GroupStage, Inputs, Outputs, Plan, Readiness, StageError};
 use crate::paper;
 use crate::report::page::{Figure, Page, TextTable};
@@ -27,7 +27,7 @@ use std::path::PathBuf;
 pub struct GroupReport;
 
 /// Bump when the group report changes.
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 
 /// Writes a range figure beside `stem` through the outputs; returns the SVG path.
 fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<PathBuf, StageError> {
@@ -42,6 +42,17 @@ fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<P
 struct Sources {
     tables: Vec<(PathBuf, PathBuf)>,
     stats: Vec<(String, PathBuf)>,
+    /// Per subject (that has them): the `paper` scenario's best motion, and the validate stage's
+    /// mean curves and summary (the compared scenario).
+    fig5: Vec<Fig5Sources>,
+}
+
+struct Fig5Sources {
+    subject: String,
+    paper_motion: Option<PathBuf>,
+    paper_summary: Option<PathBuf>,
+    curves: Option<PathBuf>,
+    validate_summary: Option<PathBuf>,
 }
 
 fn sources(ctx: &GroupCtx) -> Sources {
@@ -60,7 +71,24 @@ fn sources(ctx: &GroupCtx) -> Sources {
         .map(|s| (s.id.clone(), cycles::stats(&ctx.subject(s))))
         .filter(|(_, p)| p.exists())
         .collect();
-    Sources { tables, stats }
+    let has_paper = ctx.cfg.optimize.scenarios.iter().any(|s| s == "paper");
+    let some = |p: PathBuf| if p.exists() { Some(p) } else { None };
+    let fig5 = ctx
+        .cfg
+        .subjects
+        .iter()
+        .map(|s| {
+            let c = ctx.subject(s);
+            Fig5Sources {
+                subject: s.id.clone(),
+                paper_motion: if has_paper { some(optimize::best_motion(&c, "paper")) } else { None },
+                paper_summary: if has_paper { some(optimize::summary(&c, "paper")) } else { None },
+                curves: some(validate::curves(&c)),
+                validate_summary: some(validate::summary(&c)),
+            }
+        })
+        .collect();
+    Sources { tables, stats, fig5 }
 }
 
 /// The subjects whose report page exists (linked from the group page).
@@ -85,6 +113,11 @@ impl GroupStage for GroupReport {
         let src = sources(ctx);
         let mut inputs: Vec<PathBuf> = src.tables.iter().map(|(p, _)| p.clone()).collect();
         inputs.extend(src.stats.iter().map(|(_, p)| p.clone()));
+        for f in &src.fig5 {
+            inputs.extend(
+                [&f.paper_motion, &f.paper_summary, &f.curves, &f.validate_summary].into_iter().flatten().cloned(),
+            );
+        }
         let n_sources = inputs.len();
         inputs.extend(src.tables.iter().map(|(_, c)| c.clone()).filter(|c| c.exists()));
         let config = json!({"report": ctx.cfg.report, "linked_subjects": linked(ctx), "tables": n_sources});
@@ -300,6 +333,35 @@ fn build(
         });
     }
 
+    let (fig5_figures, fig5_rows) = fig5(ctx, inputs, src, out)?;
+    figures.extend(fig5_figures);
+    if !fig5_rows.is_empty() {
+        tables.push(TextTable {
+            caption: "The paper's Fig. 5 and the measured conditions: the simulated motion per subject".into(),
+            header: [
+                "subject",
+                "paper scenario: lever (°, paper sign)",
+                "sweep (°)",
+                "cycle (s)",
+                "measured scenario: wheel rate (rad/s)",
+                "cycle (s) sim / meas",
+                "push (%) sim / meas",
+                "lever shape r",
+            ]
+            .map(String::from)
+            .to_vec(),
+            rows: fig5_rows,
+            note: format!(
+                "Paper Fig. 5: {}° to {}° (sweep 60°), cycle about {} s, without driving resistance. Measured \
+                 scenario: the experiment's 6° slope and 2 rad/s target. Lever angles in the paper's sign \
+                 (positive = handle tilted backward; docs/lever-sign.md).",
+                paper::SIM_LEVER_RANGE_DEG[0],
+                paper::SIM_LEVER_RANGE_DEG[1],
+                paper::SIM_CYCLE_TIME_S
+            ),
+        });
+    }
+
     let mut files = Vec::new();
     for (_, csv) in &src.tables {
         if let Some(csv) = inputs.optional(csv.clone()) {
@@ -329,4 +391,142 @@ fn build(
         out.write_bytes(self::page(ctx, name), text.as_bytes())?;
     }
     Ok(format!("group report: {n_figs} figures -> {}", dir.display()))
+}
+
+/// The Fig. 5 reproduction: the `paper` scenario's lever angle over time per subject beside the
+/// paper's range, the compared (`measured`) scenario's simulated mean cycle in time beside the
+/// measured mean ± SD, and one table row per subject.
+fn fig5(
+    ctx: &GroupCtx,
+    inputs: &Inputs,
+    src: &Sources,
+    out: &mut Outputs,
+) -> Result<(Vec<Figure>, Vec<Vec<String>>), StageError> {
+    use crate::report::lever_time::{MeanCycle, measured_scenario_figure, paper_scenario_figure};
+    let rc = &ctx.cfg.report;
+    let mut figures = Vec::new();
+    let mut rows = Vec::new();
+    let mut paper_motions: Vec<(String, crate::series::TimeSeries)> = Vec::new();
+    let mut simulated: Vec<(String, MeanCycle)> = Vec::new();
+    let mut measured: Vec<MeanCycle> = Vec::new();
+    let f = |v: f64, d: usize| if v.is_finite() { format!("{v:.d$}") } else { "–".into() };
+    for s in &src.fig5 {
+        let mut row = vec![s.subject.clone()];
+        let opt = |p: &Option<PathBuf>| p.as_ref().and_then(|p| inputs.optional(p.clone()));
+        match (opt(&s.paper_motion), opt(&s.paper_summary)) {
+            (Some(p), Some(sp)) => {
+                let ts = crate::parquet_io::read_channels(&p, &["lever_angle_r"])?;
+                let b = std::fs::read(&sp).map_err(|e| StageError::io(&sp, e))?;
+                let sum: serde_json::Value = serde_json::from_slice(&b).map_err(|e| StageError::encode(&sp, e))?;
+                let r = &sum["replay"];
+                let g = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+                row.push(format!("{} to {}", f(g("paper_lever_min_deg"), 0), f(g("paper_lever_max_deg"), 0)));
+                row.push(f(g("lever_sweep_deg"), 0));
+                row.push(f(g("cycle_time_s"), 2) + if r["stalled"].as_bool() == Some(true) { " (stalls)" } else { "" });
+                paper_motions.push((s.subject.clone(), ts));
+            }
+            _ => row.extend(["–".to_string(), "–".into(), "–".into()]),
+        }
+        let vs = match s.validate_summary.as_ref().and_then(|p| inputs.optional(p.clone())) {
+            Some(p) => {
+                let b = std::fs::read(&p).map_err(|e| StageError::io(&p, e))?;
+                serde_json::from_slice::<serde_json::Value>(&b).map_err(|e| StageError::encode(&p, e))?
+            }
+            None => serde_json::Value::Null,
+        };
+        let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        let ct = (num(&vs["cycle_time_s"]["simulated"]), num(&vs["cycle_time_s"]["measured"]));
+        let pp = (num(&vs["push_percent"]["simulated"]), num(&vs["push_percent"]["measured"]));
+        row.push(f(num(&vs["mean_wheel_rate_rad_s"]["simulated"]), 2));
+        row.push(format!("{} / {}", f(ct.0, 2), f(ct.1, 2)));
+        row.push(format!("{} / {}", f(pp.0, 1), f(pp.1, 1)));
+        row.push(f(num(&vs["lever_shape"]["correlation"]), 3));
+        rows.push(row);
+        if let Some(p) = s.curves.as_ref().and_then(|p| inputs.optional(p.clone())) {
+            let t = Table::read_parquet(&p)?;
+            let col = |c: &str| t.floats(c).map(|v| v.to_vec()).unwrap_or_default();
+            let percent = col("percent");
+            simulated.push((
+                s.subject.clone(),
+                MeanCycle {
+                    percent: percent.clone(),
+                    mean_rad: col("simulated_mean_rad"),
+                    sd_rad: col("simulated_sd_rad"),
+                    cycle_time_s: ct.0,
+                },
+            ));
+            measured.push(MeanCycle {
+                percent,
+                mean_rad: col("measured_mean_rad"),
+                sd_rad: col("measured_sd_rad"),
+                cycle_time_s: ct.1,
+            });
+        }
+    }
+    let refs: Vec<(String, &crate::series::TimeSeries)> = paper_motions.iter().map(|(l, t)| (l.clone(), t)).collect();
+    if let Some(fig) = paper_scenario_figure(&refs, "Paper scenario: simulated lever angle over time") {
+        let stem = figure(ctx, "fig5_paper");
+        for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, rc.png_scale))? {
+            out.write_bytes(target, &bytes)?;
+        }
+        figures.push(Figure {
+            svg: stem.with_extension("svg"),
+            caption: format!(
+                "The paper's Fig. 5 reproduced: each subject's best motion of the paper scenario (no driving \
+                 resistance, 1.0 s horizon, GA of 30, ±25/±20/±10 N·m) replayed for 3 s, lever angle in the \
+                 paper's sign (positive = backward), beside the paper's simulated range {}° to {}° (dashed).",
+                paper::SIM_LEVER_RANGE_DEG[0],
+                paper::SIM_LEVER_RANGE_DEG[1]
+            ),
+        });
+    }
+    // The group's measured mean cycle: the mean over subjects of their mean curves and SDs, on the
+    // mean of their cycle times.
+    let group_measured = mean_cycles(&measured);
+    if let Some(fig) =
+        measured_scenario_figure(&simulated, group_measured.as_ref(), "Measured scenario: one cycle in time")
+    {
+        let stem = figure(ctx, "fig5_measured");
+        for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, rc.png_scale))? {
+            out.write_bytes(target, &bytes)?;
+        }
+        figures.push(Figure {
+            svg: stem.with_extension("svg"),
+            caption: format!(
+                "The measured conditions (6° slope, 2 rad/s target speed, the subjects' own torque envelopes as \
+                 limits): each subject's simulated mean cycle in time since push onset (its mean curve over its \
+                 replayed cycles on its own mean cycle time), beside the measured mean ± {} SD over subjects \
+                 (band) on the measured mean cycle time.",
+                rc.band_sd
+            ),
+        });
+    }
+    Ok((figures, rows))
+}
+
+/// The mean over `cycles` (same grid) of their mean and SD curves and cycle times; None without
+/// one that has a finite cycle time.
+fn mean_cycles(cycles: &[crate::report::lever_time::MeanCycle]) -> Option<crate::report::lever_time::MeanCycle> {
+    let ok: Vec<&crate::report::lever_time::MeanCycle> = cycles
+        .iter()
+        .filter(|c| c.cycle_time_s.is_finite() && !c.percent.is_empty() && c.percent == cycles[0].percent)
+        .collect();
+    if ok.is_empty() {
+        return None;
+    }
+    let n = ok[0].percent.len();
+    let avg = |get: &dyn Fn(&crate::report::lever_time::MeanCycle) -> &Vec<f64>| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let v: Vec<f64> = ok.iter().filter_map(|c| get(c).get(i).copied()).filter(|x| x.is_finite()).collect();
+                if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+            })
+            .collect()
+    };
+    Some(crate::report::lever_time::MeanCycle {
+        percent: ok[0].percent.clone(),
+        mean_rad: avg(&|c| &c.mean_rad),
+        sd_rad: avg(&|c| &c.sd_rad),
+        cycle_time_s: ok.iter().map(|c| c.cycle_time_s).sum::<f64>() / ok.len() as f64,
+    })
 }

@@ -134,33 +134,40 @@ pub mod envelopes {
     }
 }
 
-/// `optimize`: the controller search.
+/// `optimize`: the controller search, one folder per scenario: derived/<s>/optimize/<scenario>/.
 pub mod optimize {
     use super::*;
-    use crate::optim::Algorithm;
+    use crate::optim::{Algorithm, Init};
     pub const STAGE: &str = "optimize";
-    pub fn convergence(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "convergence.parquet")
+    fn sfile(ctx: &StageCtx, scenario: &str, name: &str) -> PathBuf {
+        ctx.dir.join(STAGE).join(scenario).join(name)
     }
-    pub fn convergence_csv(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "convergence.csv")
+    pub fn convergence(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "convergence.parquet")
     }
-    pub fn best(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "best.json")
+    pub fn convergence_csv(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "convergence.csv")
+    }
+    pub fn best(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "best.json")
     }
     /// A `pipeline simulate --params` file of the best controller.
-    pub fn best_params(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "best.params.toml")
+    pub fn best_params(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "best.params.toml")
     }
-    pub fn best_motion(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "best_motion.parquet")
+    pub fn best_motion(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "best_motion.parquet")
     }
-    pub fn summary(ctx: &StageCtx) -> PathBuf {
-        file(ctx, STAGE, "summary.json")
+    pub fn summary(ctx: &StageCtx, scenario: &str) -> PathBuf {
+        sfile(ctx, scenario, "summary.json")
     }
-    /// Resume state of one algorithm's search (not an output: removed once the stage is fresh).
-    pub fn checkpoint(ctx: &StageCtx, alg: Algorithm) -> PathBuf {
-        file(ctx, STAGE, &format!("checkpoint.{}.json", alg.name()))
+    /// The scenarios run and their key numbers side by side (derived/<s>/optimize/scenarios.json).
+    pub fn scenarios(ctx: &StageCtx) -> PathBuf {
+        file(ctx, STAGE, "scenarios.json")
+    }
+    /// Resume state of one search (not an output: removed once the stage is fresh).
+    pub fn checkpoint(ctx: &StageCtx, scenario: &str, alg: Algorithm, init: Init) -> PathBuf {
+        sfile(ctx, scenario, &format!("checkpoint.{}.{}.json", alg.name(), init.name()))
     }
 }
 

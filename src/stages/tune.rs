@@ -23,7 +23,7 @@
 
 use super::outputs::optimize;
 use super::outputs::tune::*;
-use super::problem::{problem_config, problem_inputs, subject_setup};
+use super::problem::{problem_config, problem_inputs, scenario_named, subject_setup};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
 use crate::optim::Search;
 use crate::optim::setup::convergence_table;
@@ -49,31 +49,38 @@ impl Stage for TuneStage {
 
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
         ctx.cfg.tune.validate()?;
-        let mut inputs = problem_inputs(ctx);
-        inputs.insert(1, optimize::best(ctx));
-        let mut config = problem_config(ctx);
+        let sc = scenario_named(ctx.cfg, &ctx.cfg.tune.scenario, "tune.scenario")?;
+        let sc = std::slice::from_ref(&sc);
+        let mut inputs = problem_inputs(ctx, sc);
+        inputs.insert(1, optimize::best(ctx, &sc[0].name));
+        let mut config = problem_config(ctx, sc);
         config["tune"] = json!(ctx.cfg.tune);
         Ok(Plan { inputs, config })
     }
 
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
-        let bp = inputs.path(optimize::best(ctx))?;
+        let sc = scenario_named(ctx.cfg, &ctx.cfg.tune.scenario, "tune.scenario")?;
+        let bp = inputs.path(optimize::best(ctx, &sc.name))?;
         let best_text = std::fs::read_to_string(&bp).map_err(|e| StageError::io(&bp, e))?;
         let best: serde_json::Value = serde_json::from_str(&best_text).map_err(|e| StageError::encode(&bp, e))?;
         let neighbour: Vec<f64> =
             serde_json::from_value(best["unit"].clone()).map_err(|e| StageError::encode(&bp, format!("unit: {e}")))?;
-        let (base, limits, _) = subject_setup(ctx, inputs)?;
+        let (base, limits, _) = subject_setup(ctx, inputs, &sc)?;
         let limits: Vec<[f64; 2]> = limits.iter().map(|l| [l.min_nm, l.max_nm]).collect();
-        let results = sweep(&ctx.cfg.tune, &ctx.cfg.optimize, &base, &limits, &neighbour)?;
-        let penalty = ctx.cfg.optimize.objective.penalty;
+        let results = sweep(&ctx.cfg.tune, &sc.optimize, &base, &limits, &neighbour)?;
+        let penalty = sc.optimize.objective.penalty;
         let rec = recommend(&results, penalty);
         let table = settings_table(&results, rec, penalty);
         out.write_table(settings(ctx), &table)?;
         out.write_bytes(settings_csv(ctx), table.to_csv().as_bytes())?;
         out.write_bytes(settings_md(ctx), table.to_markdown(4).as_bytes())?;
         let labels: Vec<String> = (0..results.len()).map(|i| format!("setting{i}")).collect();
-        let searches: Vec<(&str, &Search)> =
-            labels.iter().map(String::as_str).zip(results.iter().map(|r| &r.search)).collect();
+        let searches: Vec<(&str, &str, &Search)> = labels
+            .iter()
+            .map(String::as_str)
+            .zip(results.iter().map(|r| &r.search))
+            .map(|(l, s)| (l, "warm", s))
+            .collect();
         let conv = convergence_table(&searches);
         out.write_table(convergence(ctx), &conv)?;
         out.write_bytes(convergence_csv(ctx), conv.to_csv().as_bytes())?;
@@ -90,7 +97,8 @@ impl Stage for TuneStage {
                     "recommended": i,
                     "setting": r.setting,
                     "criterion": r.search.best_f,
-                    "cost": ctx.cfg.optimize.objective.cost,
+                    "cost": sc.optimize.objective.cost,
+                    "scenario": sc.name,
                     "against_current": vs,
                     "rule": "lowest criterion among settings that propel the chair through the required cycles",
                     "seed": ctx.cfg.tune.seed,

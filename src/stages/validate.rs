@@ -22,6 +22,7 @@
 //! length and its source, the joints whose simulated torque range leaves the envelope).
 
 use super::outputs::{cycles, envelopes, ik, optimize, preprocess, validate::*};
+use super::problem::scenario_named;
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError, TrialContext};
 use crate::config::Trial;
 use crate::tables::Table;
@@ -64,13 +65,14 @@ impl Stage for ValidateStage {
         STAGE
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[optimize::STAGE, cycles::STAGE, envelopes::STAGE, ik::STAGE]
     }
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
-        let mut inputs = vec![optimize::best_motion(ctx), envelopes::summary(ctx)];
+        let scenario = scenario_named(ctx.cfg, &ctx.cfg.validate.scenario, "validate.scenario")?.name;
+        let mut inputs = vec![optimize::best_motion(ctx, &scenario), envelopes::summary(ctx)];
         let mut trials = Vec::new();
         for t in ctx.subject.lever_trials() {
             inputs.push(cycles::cycles(ctx, &t.name));
@@ -106,7 +108,8 @@ impl Stage for ValidateStage {
             measured.append(measured_trial(ctx, inputs, t, n_points).in_trial(&t.name)?);
         }
         let env = envelope_stats(&Table::read_parquet(&inputs.path(envelopes::summary(ctx))?)?);
-        let bp = inputs.path(optimize::best_motion(ctx))?;
+        let scenario = scenario_named(cfg, &vc.scenario, "validate.scenario")?;
+        let bp = inputs.path(optimize::best_motion(ctx, &scenario.name))?;
         let bad = |e: crate::validation::ValidationError| StageError::content(&bp, e.to_string());
         let ts = crate::parquet_io::read_timeseries(&bp)?;
         let (len_m, len_src) = lever_length(&ts, ctx.subject.handle_distance_m).map_err(bad)?;
@@ -162,8 +165,17 @@ impl Stage for ValidateStage {
             let hi = ok().map(|p| p.1).fold(f64::NAN, f64::max);
             json!([lo, hi])
         };
+        let wheel = ts.scalar("wheel_angle").unwrap_or(&[]);
+        let span_s = wheel.len().saturating_sub(1) as f64 / ts.rate_hz;
+        let mean_wheel = match (wheel.first(), wheel.last()) {
+            (Some(a), Some(b)) if span_s > 0.0 => (b - a) / span_s,
+            _ => f64::NAN,
+        };
+        let target = scenario.optimize.objective.target_wheel_rate_rad_s;
         let summary = json!({
             "subject": sid,
+            "scenario": scenario.name,
+            "mean_wheel_rate_rad_s": {"simulated": mean_wheel, "target": if target > 0.0 { json!(target) } else { json!(null) }},
             "lever_side": side.name(),
             "lever_length_m": len_m,
             "lever_length_source": len_src,
@@ -242,7 +254,7 @@ mod tests {
             }
             // Without a best motion the stage cannot run.
             assert!(matches!(run_one(&ValidateStage, &ctx, false), Action::Failed(_)));
-            let bp = optimize::best_motion(&ctx);
+            let bp = optimize::best_motion(&ctx, "measured");
             std::fs::create_dir_all(bp.parent().unwrap()).unwrap();
             let ts = if k == 0 {
                 hand_tuned_motion(s.height_m, s.mass_kg, s.handle_distance_m, 3.0)

@@ -100,26 +100,38 @@ fn rlever(setup: &Setup, theta: f64) -> V3 {
     setup.pivot_r + lever_axes(theta).0 * (setup.lever_len - SENSOR_BELOW_HANDLE_M) + V3::new(0.0, 0.0, 0.02)
 }
 
-/// The `[optimize]` and `[tune]` sections of the sample's pipeline.toml.
+/// The `[optimize]` and `[tune]` sections of the sample's pipeline.toml (`paper`: the full
+/// budget of the built-in scenarios; else a quick budget for tests, set per scenario).
 pub(super) fn optimize_sections(paper: bool) -> String {
-    let (horizon, replay, pop, gens, levers, tune_gens, min_cycles) =
-        if paper { (1.0, 3.0, 30, 100, "[0.33, 0.38, 0.43]", 20, 2) } else { (0.4, 1.0, 8, 3, "[0.33, 0.43]", 2, 1) };
+    let (replay, levers, tune_gens) = if paper { (3.0, "[0.33, 0.38, 0.43]", 20) } else { (1.0, "[0.33, 0.43]", 2) };
+    let scenarios = if paper {
+        "# The built-in scenarios as they are (src/optim/scenario.rs has their settings).\n".to_string()
+    } else {
+        "# A quick budget for tests, per scenario (a scenario's settings take precedence over [optimize]).\n\
+         [optimize.scenario.paper]\n\
+         horizon_s = 0.4\n\
+         init = \"hand_tuned\"\n\
+         ga = { population = 8, generations = 3 }\n\n\
+         [optimize.scenario.measured]\n\
+         horizon_s = 0.4\n\
+         init = \"hand_tuned\"\n\
+         algorithms = [\"ga\", \"cmaes\"]\n\
+         objective = { min_cycles = 1 }\n\
+         ga = { population = 8, generations = 3 }\n\n"
+            .to_string()
+    };
     format!(
         "\n[optimize]\n\
-         # Controller search (the paper's section III.C; src/optim/config.rs, src/optim/): the GA with the\n\
-         # paper's population and horizon, CMA-ES with the same number of evaluations for comparison.\n\
-         algorithms = [\"ga\", \"cmaes\"]\n\
+         # Controller search (the paper's section III.C; src/optim/config.rs, src/optim/), once per\n\
+         # scenario: `paper` = the conditions of the paper's Fig. 5 (no resistance, 1.0 s horizon, GA of\n\
+         # 30, its fixed torque limits), `measured` = the experiment's (6 deg slope, 2 rad/s target wheel\n\
+         # speed, 2.0 s horizon, the subject's measured torque envelopes as limits). Outputs in\n\
+         # derived/<subject>/optimize/<scenario>/. A scenario's settings take precedence over this section.\n\
+         scenarios = [\"paper\", \"measured\"]\n\
+         algorithms = [\"ga\"]\n\
          seed = 1\n\
-         horizon_s = {horizon:?}             # simulated time per evaluation\n\
          replay_s = {replay:?}              # the best parameters replayed for validation\n\n\
-         [optimize.objective]\n\
-         # I = W_J / D (the paper's (9)); completed push/recovery cycles required within the horizon.\n\
-         # With 1, the 1 s optimum pushes, recovers, starts the next push and then stalls after the\n\
-         # horizon; 2 gives a motion that keeps cycling in the replay.\n\
-         min_cycles = {min_cycles}\n\n\
-         [optimize.ga]\n\
-         population = {pop}\n\
-         generations = {gens}\n\n\
+         {scenarios}\
          [tune]\n\
          # Virtual wheelchair fitting (src/optim/tune.rs): re-optimise per lever length (m).\n\
          lever_length_m = {levers}\n\

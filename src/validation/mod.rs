@@ -76,11 +76,14 @@ pub struct ValidateConfig {
     pub curve_points: Option<usize>,
     /// SDs of the measured envelope allowed on each side for `within` (default 1; 0..10).
     pub envelope_sd_factor: f64,
+    /// The optimize scenario whose best motion is compared with the measured one (default
+    /// "measured": the experiment's conditions; one of `[optimize] scenarios`).
+    pub scenario: String,
 }
 
 impl Default for ValidateConfig {
     fn default() -> Self {
-        ValidateConfig { skip_initial_s: 0.5, curve_points: None, envelope_sd_factor: 1.0 }
+        ValidateConfig { skip_initial_s: 0.5, curve_points: None, envelope_sd_factor: 1.0, scenario: "measured".into() }
     }
 }
 

@@ -77,10 +77,14 @@ fn kineticstoolkit_smartwheel_only_subject_runs_end_to_end() {
     let sum = Table::read_parquet(&d.join("envelopes/summary.parquet")).unwrap();
     assert_eq!(sum.n_rows(), 0);
     assert!(log.contains("left out: overground (no markers, so no torques)"), "{log}");
-    let opt: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.join("optimize/summary.json")).unwrap()).unwrap();
-    assert!(opt["torque_limits"].as_array().unwrap().iter().all(|l| l["source"] == "fixed"));
-    assert!(opt["seating"].as_str().unwrap().contains("seated by the paper's rule"), "{}", opt["seating"]);
+    // Both scenarios: the paper's fixed limits; the measured scenario asks for the envelopes,
+    // which are empty, so it falls back to the fixed limits and says so.
+    for (sc, source) in [("paper", "fixed"), ("measured", "fixed (no envelopes)")] {
+        let opt: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join(format!("optimize/{sc}/summary.json"))).unwrap()).unwrap();
+        assert!(opt["torque_limits"].as_array().unwrap().iter().all(|l| l["source"] == source), "{sc}: {opt}");
+        assert!(opt["seating"].as_str().unwrap().contains("seated by the paper's rule"), "{}", opt["seating"]);
+    }
     // The report: cycle figures and the measured-cycles table.
     let r = dir.join("reports/K01");
     for f in

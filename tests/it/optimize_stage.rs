@@ -1,6 +1,6 @@
-//! The optimize and tune stages on the small generated sample (quick budget: GA 8 x 3
-//! generations, CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths + the subject's own), run by
-//! the binary with 1 and then 2 worker threads.
+//! The optimize and tune stages on the small generated sample (quick budget: per scenario GA 8 x 3
+//! generations, in the measured scenario CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths +
+//! the subject's own, under the measured scenario), run by the binary with 1 and then 2 worker threads.
 
 use crate::util::{sample_project, text};
 use std::path::Path;
@@ -31,20 +31,44 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     let d = sample_project("optimize");
     let o = pipeline_threads(&d, 1, &["tune", "--subject", "S01"]);
     assert!(o.status.success(), "{}", text(&o));
-    let opt = d.join("derived/S01/optimize");
+    let opt = d.join("derived/S01/optimize/measured");
     let tune = d.join("derived/S01/tune");
-    for f in ["convergence.parquet", "convergence.csv", "best.json", "best.params.toml", "best_motion.parquet"] {
-        assert!(opt.join(f).is_file(), "{f}");
+    for sc in ["paper", "measured"] {
+        for f in [
+            "convergence.parquet",
+            "convergence.csv",
+            "best.json",
+            "best.params.toml",
+            "best_motion.parquet",
+            "summary.json",
+        ] {
+            assert!(d.join("derived/S01/optimize").join(sc).join(f).is_file(), "{sc}/{f}");
+        }
     }
+    let scen: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("derived/S01/optimize/scenarios.json")).unwrap()).unwrap();
+    let names: Vec<&str> =
+        scen["scenarios"].as_array().unwrap().iter().map(|s| s["scenario"].as_str().unwrap()).collect();
+    assert_eq!(names, ["paper", "measured"]);
+    // The paper scenario ran without resistance, the measured one on the 6° slope from 2 rad/s.
+    let ps: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("derived/S01/optimize/paper/summary.json")).unwrap()).unwrap();
+    assert_eq!(ps["plant"]["slope_deg"], 0.0);
+    assert_eq!(ps["plant"]["rolling_coeff"], 0.0);
+    let ms: serde_json::Value = serde_json::from_slice(&std::fs::read(opt.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(ms["plant"]["slope_deg"], 6.0);
+    assert_eq!(ms["objective"]["target_wheel_rate_rad_s"], 2.0);
     for f in ["settings.parquet", "settings.csv", "settings.md", "convergence.csv", "recommendation.json"] {
         assert!(tune.join(f).is_file(), "{f}");
     }
-    let leftovers: Vec<_> = std::fs::read_dir(&opt)
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with("checkpoint"))
-        .collect();
-    assert!(leftovers.is_empty(), "checkpoints left: {leftovers:?}");
+    for sc in ["paper", "measured"] {
+        let leftovers: Vec<_> = std::fs::read_dir(d.join("derived/S01/optimize").join(sc))
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with("checkpoint"))
+            .collect();
+        assert!(leftovers.is_empty(), "checkpoints left: {leftovers:?}");
+    }
 
     // Convergence: both algorithms, the best-so-far never rises, the GA's budget is 8 + 3 x (8 - 2).
     let (h, rows) = csv(&opt.join("convergence.csv"));

@@ -113,7 +113,7 @@ fn reports_exports_and_playback_of_the_sample() {
     for (file, parquet, prefix, suffix, deg) in [
         (&files[0], "derived/S01/ik/propulsion.parquet", "q.", "", true),
         (&files[1], "derived/S01/id/propulsion.parquet", "tau.", "_moment", false),
-        (&files[2], "derived/S01/optimize/best_motion.parquet", "q.", "", true),
+        (&files[2], "derived/S01/optimize/measured/best_motion.parquet", "q.", "", true),
     ] {
         let t = &v[file.to_str().unwrap()];
         let ts = read(parquet);
@@ -152,7 +152,7 @@ fn reports_exports_and_playback_of_the_sample() {
     let topics = &v["topics"];
     let trial = read("derived/S01/preprocess/propulsion.parquet");
     let frames = (trial.duration_s() * 25.0).floor() as u64 + 1;
-    let sim = read("derived/S01/optimize/best_motion.parquet");
+    let sim = read("derived/S01/optimize/measured/best_motion.parquet");
     let sim_frames = (sim.duration_s() * 25.0).floor() as u64 + 1;
     for (topic, schema, n) in [
         ("/tf", "foxglove.FrameTransform", 1),

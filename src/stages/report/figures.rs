@@ -7,7 +7,8 @@ use crate::report::ReportError;
 use crate::report::page::Figure;
 use crate::report::plot::{LineFigure, Series, Width};
 use crate::report::range::{Interval, RangeFigure, RangeSeries, paper_table1_series};
-use crate::stages::outputs::{cycles, envelopes, ik, optimize, report::figure, tune, validate};
+use crate::series::TimeSeries;
+use crate::stages::outputs::{cycles, envelopes, ik, optimize, preprocess, report::figure, tune, validate};
 use crate::stages::{Inputs, Outputs, StageCtx, StageError};
 use crate::tables::Table;
 use std::path::{Path, PathBuf};
@@ -124,44 +125,98 @@ pub(super) fn lever_angle(
     })
 }
 
-/// Best-so-far criterion against objective evaluations per algorithm (GA vs CMA-ES), from
-/// derived/<s>/optimize/convergence.parquet.
+/// Best-so-far criterion against objective evaluations per scenario, algorithm and start, from
+/// derived/<s>/optimize/<scenario>/convergence.parquet.
 pub(super) fn convergence(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
     inputs: &Inputs,
 ) -> Result<Figure, StageError> {
-    let p = inputs.path(optimize::convergence(ctx))?;
-    let t = read_table(&p)?;
-    let algs = t.texts("algorithm").ok_or_else(|| StageError::content(&p, "no algorithm column"))?;
-    let (ev, best) = (column(&t, &p, "evaluations")?, column(&t, &p, "best_so_far")?);
-    let series: Vec<Series> = unique_in_order(algs.iter())
-        .iter()
-        .enumerate()
-        .map(|(k, a)| {
-            let idx: Vec<usize> = (0..algs.len()).filter(|&i| algs[i] == **a).collect();
-            Series::line(
-                a.to_uppercase().replace("CMAES", "CMA-ES"),
+    let mut series: Vec<Series> = Vec::new();
+    for sc in &ctx.cfg.optimize.scenarios {
+        let p = inputs.path(optimize::convergence(ctx, sc))?;
+        let t = read_table(&p)?;
+        let algs = t.texts("algorithm").ok_or_else(|| StageError::content(&p, "no algorithm column"))?;
+        let starts = t.texts("start").ok_or_else(|| StageError::content(&p, "no start column"))?;
+        let (ev, best) = (column(&t, &p, "evaluations")?, column(&t, &p, "best_so_far")?);
+        let keys: Vec<(String, String)> = (0..algs.len()).map(|i| (algs[i].clone(), starts[i].clone())).collect();
+        for (a, st) in unique_in_order(keys.iter()) {
+            let idx: Vec<usize> = (0..keys.len()).filter(|&i| keys[i].0 == *a && keys[i].1 == *st).collect();
+            let k = series.len() + 1;
+            let mut s = Series::line(
+                format!("{sc}: {} from {}", a.to_uppercase().replace("CMAES", "CMA-ES"), st.replace('_', "-")),
                 idx.iter().map(|&i| ev[i]).collect(),
                 idx.iter().map(|&i| best[i]).collect(),
-                k + 1,
-            )
-        })
-        .collect();
+                k,
+            );
+            s.dashed = st == "random";
+            series.push(s);
+        }
+    }
     let fig = LineFigure {
         title: format!("{}: optimizer convergence", ctx.subject.id),
         x_label: "objective evaluations".into(),
-        y_label: "best I (J/m)".into(),
+        y_label: "best fitness (J/m)".into(),
         series,
-        width: Width::Single,
-        log_y: false,
+        width: Width::Double,
+        log_y: true,
     };
     Ok(Figure {
         svg: line(out, cfg, &fig, &figure(ctx, "convergence"))?,
-        caption: "Optimizer convergence: best criterion so far (energy per distance, J/m) against objective \
-                  evaluations, per algorithm."
+        caption: "Optimizer convergence per scenario: best fitness so far (energy per distance with the scenario's \
+                  terms, J/m; failures rank above the penalty, 1e5) against objective evaluations, per algorithm \
+                  and start (solid: around the hand-tuned set; dashed: uniform random in the gene bounds)."
             .into(),
+    })
+}
+
+/// The lever angle over time in the paper's sign (degrees, positive = backward): every
+/// scenario's best motion over its replay, the first measured lever trial over as long a window
+/// from its first push onset, and the paper's Fig. 5 range (dashed).
+pub(super) fn lever_time(
+    ctx: &StageCtx,
+    cfg: &ReportConfig,
+    out: &mut Outputs,
+    inputs: &Inputs,
+) -> Result<Figure, StageError> {
+    let mut sims: Vec<(String, TimeSeries)> = Vec::new();
+    for sc in &ctx.cfg.optimize.scenarios {
+        let p = inputs.path(optimize::best_motion(ctx, sc))?;
+        sims.push((format!("simulated, {sc} scenario"), crate::parquet_io::read_channels(&p, &["lever_angle_r"])?));
+    }
+    let refs: Vec<(String, &TimeSeries)> = sims.iter().map(|(l, t)| (l.clone(), t)).collect();
+    let title = format!("{}: lever angle over time", ctx.subject.id);
+    let mut fig = crate::report::lever_time::paper_scenario_figure(&refs, &title)
+        .ok_or_else(|| StageError::content(&figure(ctx, "lever_time"), "no simulated lever angle"))?;
+    let t_end = fig.series.first().and_then(|s| s.x.last().copied()).unwrap_or(3.0);
+    let mut measured_note = String::from("The subject has no measured lever trial.");
+    if let Some(t) = ctx.subject.lever_trials().next() {
+        let pp = inputs.path(preprocess::series(ctx, &t.name))?;
+        let pre = crate::parquet_io::read_channels(&pp, &["lever_angle"])?;
+        let ct = read_table(&inputs.path(cycles::cycles(ctx, &t.name))?)?;
+        let onset = ct.floats("push_onset_s").and_then(|v| v.iter().copied().find(|x| x.is_finite()));
+        if let (Some(a), Some(t0)) = (pre.scalar("lever_angle"), onset) {
+            let (x, y): (Vec<f64>, Vec<f64>) = (0..a.len())
+                .map(|i| (pre.start_s + i as f64 / pre.rate_hz - t0, a[i]))
+                .filter(|(x, _)| (0.0..=t_end).contains(x))
+                .map(|(x, v)| (x, crate::paper::paper_lever_deg(v)))
+                .unzip();
+            if !x.is_empty() {
+                fig.series.insert(0, Series::line(format!("measured, {}", t.name), x, y, 0));
+                measured_note =
+                    format!("Measured: trial {} from its first push onset ({t0:.2} s into the recording).", t.name);
+            }
+        }
+    }
+    Ok(Figure {
+        svg: line(out, cfg, &fig, &figure(ctx, "lever_time"))?,
+        caption: format!(
+            "The paper's Fig. 5 reproduced: lever angle over time in the paper's sign (degrees, positive = handle \
+             tilted backward, towards the user; propel's internal angle is the opposite), the best motion of \
+             every scenario replayed from its start posture, beside the paper's simulated range (−5° to 55°, \
+             dashed). {measured_note}"
+        ),
     })
 }
 

@@ -26,6 +26,7 @@ mod playback;
 
 use super::outputs::{cycles, envelopes, id, ik, model, optimize, preprocess, report::*, tune, validate};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
+use crate::paper;
 use crate::report::page::{Page, TextTable};
 use figures::{read_json, read_table};
 use serde_json::json;
@@ -33,7 +34,13 @@ use std::path::PathBuf;
 
 pub struct ReportStage;
 
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
+
+/// The scenario the report's simulated-motion figures, exports and playback show: the one the
+/// validate stage compares with the measured motion (`[validate] scenario`).
+pub(super) fn primary_scenario(ctx: &StageCtx) -> String {
+    ctx.cfg.validate.scenario.clone()
+}
 
 /// Every file the stage reads.
 fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
@@ -41,9 +48,6 @@ fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
         validate::curves(ctx),
         validate::table(ctx),
         validate::table_csv(ctx),
-        optimize::convergence(ctx),
-        optimize::summary(ctx),
-        optimize::best_motion(ctx),
         tune::settings(ctx),
         tune::settings_csv(ctx),
         tune::recommendation(ctx),
@@ -53,6 +57,11 @@ fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
         cycles::stats_csv(ctx),
         model::urdf(ctx),
     ];
+    for sc in &ctx.cfg.optimize.scenarios {
+        v.push(optimize::convergence(ctx, sc));
+        v.push(optimize::summary(ctx, sc));
+        v.push(optimize::best_motion(ctx, sc));
+    }
     for t in ctx.subject.propulsion_trials() {
         v.push(cycles::cycles(ctx, &t.name));
         if t.interface != crate::types::Interface::Lever {
@@ -63,7 +72,12 @@ fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
         v.push(ik::angles(ctx, &t.name));
         v.push(ik::report(ctx, &t.name));
         v.push(id::torques(ctx, &t.name));
-        v.push(preprocess::series(ctx, &t.name));
+    }
+    // Preprocessed series of marker trials (playback) and lever trials (the lever over time).
+    for t in ctx.subject.propulsion_trials() {
+        if t.markers.is_some() || t.interface == crate::types::Interface::Lever {
+            v.push(preprocess::series(ctx, &t.name));
+        }
     }
     v
 }
@@ -104,7 +118,7 @@ fn exports(ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<Vec<Pat
             torques_sto(&format!("{} {} joint torques", ctx.subject.id, t.name), &id),
         )?;
     }
-    let sim = read(optimize::best_motion(ctx))?;
+    let sim = read(optimize::best_motion(ctx, &primary_scenario(ctx)))?;
     put(out, "simulated_ik.mot".into(), angles_mot(&format!("{} simulated joint angles", ctx.subject.id), &sim))?;
     put(out, "simulated_id.sto".into(), torques_sto(&format!("{} simulated joint torques", ctx.subject.id), &sim))?;
     Ok(files)
@@ -187,7 +201,11 @@ impl Stage for ReportStage {
     }
 
     fn plan(&self, ctx: &StageCtx) -> Result<Plan, StageError> {
-        Ok(Plan { inputs: input_files(ctx), config: json!({"subject": ctx.subject.id, "report": ctx.cfg.report}) })
+        Ok(Plan {
+            inputs: input_files(ctx),
+            config: json!({"subject": ctx.subject.id, "report": ctx.cfg.report,
+                           "scenarios": ctx.cfg.optimize.scenarios, "primary": primary_scenario(ctx)}),
+        })
     }
 
     fn run(&self, ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError> {
@@ -196,7 +214,7 @@ impl Stage for ReportStage {
         let dir = dir(ctx);
         let id = &ctx.subject.id;
 
-        let mut figs = vec![figures::lever_angle(ctx, cfg, out, inputs)?];
+        let mut figs = vec![figures::lever_angle(ctx, cfg, out, inputs)?, figures::lever_time(ctx, cfg, out, inputs)?];
         figs.extend(figures::joint_angles(ctx, cfg, out, inputs)?);
         figs.extend(figures::torque_ranges(ctx, cfg, out, inputs)?);
         figs.extend(figures::cycle_stats(ctx, cfg, out, inputs)?);
@@ -231,14 +249,37 @@ impl Stage for ReportStage {
             );
         }
 
-        let opt = read_json(&inputs.path(optimize::summary(ctx))?)?;
+        let opt = read_json(&inputs.path(optimize::summary(ctx, &primary_scenario(ctx)))?)?;
         let f = |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.1}"));
         let best_alg = opt["best_algorithm"].as_str().unwrap_or("?");
-        let best_i = opt["algorithms"]
+        let best_start = opt["best_start"].as_str().unwrap_or("?");
+        let best_i = opt["searches"]
             .as_array()
-            .and_then(|a| a.iter().find(|x| x["algorithm"] == best_alg))
+            .and_then(|a| a.iter().find(|x| x["algorithm"] == best_alg && x["start"] == best_start))
             .map_or(serde_json::Value::Null, |x| x["best_fitness"].clone());
         let lever = ctx.subject.lever_trials().next().is_some();
+        let mut scenario_facts = Vec::new();
+        for sc in &ctx.cfg.optimize.scenarios {
+            let o = read_json(&inputs.path(optimize::summary(ctx, sc))?)?;
+            let r = &o["replay"];
+            let g = |k: &str, d: usize| r[k].as_f64().map_or("–".to_string(), |x| format!("{x:.d$}"));
+            scenario_facts.push(format!(
+                "{sc} scenario, replayed {} s: lever {}° to {}° (sweep {}°; paper sign, positive = backward; paper \
+                 Fig. 5: {}° to {}°), cycle {} s (paper 0.6 s simulated, 0.9 s measured), {} cycles, push {} %, mean \
+                 wheel rate {} rad/s{}",
+                r["seconds"],
+                g("paper_lever_min_deg", 0),
+                g("paper_lever_max_deg", 0),
+                g("lever_sweep_deg", 0),
+                paper::SIM_LEVER_RANGE_DEG[0],
+                paper::SIM_LEVER_RANGE_DEG[1],
+                g("cycle_time_s", 2),
+                r["cycles"],
+                g("push_percent", 1),
+                g("mean_wheel_rate_rad_s", 2),
+                if r["stalled"].as_bool() == Some(true) { ", stalls" } else { "" }
+            ));
+        }
         let page = Page {
             title: format!("{id}: {} propulsion report", if lever { "lever" } else { "handrim" }),
             facts: vec![
@@ -248,14 +289,7 @@ impl Stage for ReportStage {
                     f(&best_i),
                     opt["seed"]
                 ),
-                format!(
-                    "Best motion replayed for {} s: lever {}° to {}°, cycle {} s, {} cycles",
-                    opt["replay"]["seconds"],
-                    f(&opt["replay"]["lever_min_deg"]),
-                    f(&opt["replay"]["lever_max_deg"]),
-                    opt["replay"]["cycle_time_s"].as_f64().map_or("–".to_string(), |x| format!("{x:.2}")),
-                    opt["replay"]["cycles"]
-                ),
+                scenario_facts.join("; "),
                 format!("Tuning: {rec_text}"),
                 playback_note,
             ],

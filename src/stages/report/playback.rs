@@ -42,7 +42,8 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
     let plant = Plant::new(&model, params)?;
     // The simulated motion is drawn on the model as the simulator seated it (moved by the paper's
     // rule when the measured model stands outside the chair), with that chair's levers.
-    let (setup, _, _) = crate::stages::problem::subject_setup(ctx, inputs)?;
+    let sc = crate::stages::problem::scenario_named(ctx.cfg, &super::primary_scenario(ctx), "validate.scenario")?;
+    let (setup, _, _) = crate::stages::problem::subject_setup(ctx, inputs, &sc)?;
     let sim_plant = Plant::new(&setup.model, setup.plant.clone())?;
     let mut series: Vec<(String, TimeSeries, Option<TimeSeries>)> = Vec::new();
     for t in ctx.subject.marker_trials() {
@@ -50,7 +51,7 @@ pub(super) fn build(ctx: &StageCtx, inputs: &Inputs, rate_hz: f64) -> Result<(Ve
         let markers = read(preprocess::series(ctx, &t.name))?;
         series.push((format!("/measured/{}", t.name), ik, Some(markers)));
     }
-    series.push(("/simulated".into(), read(optimize::best_motion(ctx))?, None));
+    series.push(("/simulated".into(), read(optimize::best_motion(ctx, &super::primary_scenario(ctx)))?, None));
     let mut sources = Vec::new();
     for (k, (topic, angles, markers)) in series.iter().enumerate() {
         let simulated = markers.is_none();
