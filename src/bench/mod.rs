@@ -299,8 +299,9 @@ fn repeat_trial(raw: &Path, repeats: usize) -> Result<(), BenchError> {
 }
 
 /// `bench sim`: one full 1 ms step (14 Matsuoka oscillators with the feedback (8) incl. the
-/// gravity torques, then the plant: 14-DOF ABA with the grip wrenches, 2 levers, clutches and
-/// ratchet) on the sample's seating with the hand-tuned controller, timed over `steps` steps of
+/// gravity torques, then the plant: 14-DOF ABA with the grip wrenches (linear and rotational
+/// springs), the passive joint-limit torques, 2 levers, clutches and ratchet, the loop's
+/// divergence checks) on the sample's seating with the hand-tuned controller, timed over `steps` steps of
 /// simulation, 7 repeats from the same start: RESULT line `sim_step` (ns, median and min).
 pub fn bench_sim(steps: usize) -> Result<String, BenchError> {
     use crate::sim::{controller, plant, run};
@@ -321,7 +322,7 @@ pub fn bench_sim(steps: usize) -> Result<String, BenchError> {
     times.sort_by(f64::total_cmp);
     Ok(format!(
         "RESULT|propel|arms14_lever|sim_step|{:.1}|{:.1}|ns|controller (14 oscillators, feedback with g(q)) + plant \
-         (ABA 14 DOF, 2 spring grips, 2 levers, clutch/ratchet LCP), semi-implicit Euler 1 ms, {} steps x 7 \
+         (ABA 14 DOF, 2 spring grips with moments, joint-limit springs, 2 levers, clutch/ratchet LCP), semi-implicit Euler 1 ms, {} steps x 7 \
          (distance {:.2} m)",
         times[times.len() / 2],
         times[0],

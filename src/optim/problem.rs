@@ -314,7 +314,8 @@ mod tests {
     /// The fitness path and the recording simulation run the same loop: for the hand-tuned set and
     /// sets around it (some of which fail), a fitness evaluation and a recorded simulation of the
     /// same parameters give bit-identical effort integrals and distance, and fail together (the
-    /// uniformly drawn sets include divergences).
+    /// uniformly drawn sets include divergences: the recorded simulation reports them as a result,
+    /// the fitness ranks them as failures).
     #[test]
     fn fitness_and_recorded_simulation_are_bit_identical() {
         use rand::{RngExt, SeedableRng};
@@ -347,8 +348,9 @@ mod tests {
             let e = problem.evaluate_params(p.clone());
             let mut ctrl = Controller::new(&model, p).unwrap();
             let mut st = start.clone();
-            match simulate(&mut plant, &mut ctrl, &mut st, problem.horizon_s, 7) {
-                Ok(r) => {
+            let r = simulate(&mut plant, &mut ctrl, &mut st, problem.horizon_s, 7).unwrap();
+            match &r.divergence {
+                None => {
                     assert!(!e.diverged);
                     assert_eq!(e.work_abs_j, r.effort.work_abs_j);
                     assert_eq!(e.work_positive_j, r.effort.work_positive_j);
@@ -356,8 +358,9 @@ mod tests {
                     assert_eq!(e.distance_m, r.effort.distance_m);
                     ok += 1;
                 }
-                Err(err) => {
-                    assert!(matches!(err, crate::sim::SimError::Diverged { .. }), "{err}");
+                Some(d) => {
+                    // a divergence is a result of the recording simulation: stopped before the end
+                    assert!(d.t_s < problem.horizon_s && r.effort.duration_s < problem.horizon_s, "{d:?}");
                     assert!(e.diverged && e.fitness == 10.0 * problem.objective.penalty, "{e:?}");
                     failed += 1;
                 }

@@ -102,9 +102,10 @@ pub enum SimError {
     PlantOverride { origin: String, source: toml::de::Error },
 
     // --- simulation ---
-    /// The state became non-finite (joint angles or distance) at time `t_s`.
-    #[error("simulation diverged at t = {t_s:.3} s")]
-    Diverged { t_s: f64 },
+    /// The simulation left the valid state space at time `t_s` (s): a non-finite state, a hand
+    /// off its handle or a joint far past its limit ([`super::run::DivergenceCause`]).
+    #[error("simulation diverged at t = {t_s:.3} s: {cause}")]
+    Diverged { t_s: f64, cause: super::run::DivergenceCause },
 
     // --- presets ---
     /// A controller preset name that does not exist.

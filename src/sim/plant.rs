@@ -1,7 +1,7 @@
 //! The mechanical plant of lever propulsion (the paper's section III.A): the two 7-DOF arms of
 //! the subject's [`Model`], two rigid levers on the wheel axle tied to the hands by stiff grip
-//! springs, one one-way clutch per lever and a wheel that carries chair and user against a
-//! slope. Forward simulation with a fixed step; joint torques in, motion out.
+//! springs (position and orientation), passive joint-limit springs, one one-way clutch per lever
+//! and a wheel that carries chair and user against a slope. Forward simulation with a fixed step; joint torques in, motion out.
 //!
 //! # Frames, units, state
 //!
@@ -21,28 +21,70 @@
 //! mass on the lever axis c from the pivot (gravity torque m_L c gᵀe_t: an upright lever is an
 //! inverted pendulum).
 //!
-//! # Grip: a spring, not a joint
+//! # Grip: springs, not a joint
 //!
 //! The paper uses spring contacts at every contact area (grip included). Here each hand's
-//! grip frame origin p_g (frames `grip_r` / `grip_l` of the arm model) is tied to its
-//! lever's handle point by an isotropic 3-D linear spring-damper,
-//! F_hand = −k (p_g − p_h) − c (v_g − v_h), applied **to the hand** as an
-//! [`ExternalWrench`] at the grip frame (no moment) in the arm's forward dynamics; the lever
-//! receives −F_hand at the handle, i.e. the torque L e_tᵀ(−F_hand) about its pivot (the radial
-//! and lateral components are taken by the pivot bearing). Only the position is tied: the
-//! hand's orientation on the handle is whatever the arm's joint torques (wrist included) make
-//! it. The grip error |p_g − p_h| is reported every step ([`StepInfo::grip_error`]); with
-//! k = 2·10⁴ N/m a 100 N hand force costs 5 mm.
+//! grip frame (frames `grip_r` / `grip_l` of the arm model) is tied to its lever's handle by
+//! a linear and a rotational spring-damper, applied **to the hand** as one [`ExternalWrench`]
+//! at the grip frame's origin (force and moment, world axes) in the arm's forward dynamics;
+//! the lever receives the opposite wrench.
 //!
-//! Defaults: k = 2·10⁴ N/m (stiff against the 10-100 N hand loads, soft enough for a 1 ms
-//! explicit step) and c = 120 N·s/m. The stiffest mode is the grip point of the hand against
-//! the lever: the hand's effective mass at the grip is 0.1-0.35 kg depending on the direction
-//! (lightest when the hand turns about the wrist; de Leva's hand of a 58 kg man is 0.35 kg),
-//! the lever's along the tangent I_L / L² ≈ 0.33 kg, so the reduced mass is μ ≈ 0.08-0.17 kg,
-//! ω = √(k/μ) ≈ 340-500 rad/s and ω dt ≈ 0.5 at 1 ms, inside the stability range of
-//! semi-implicit Euler; c ≈ 2√(k μ) (about critical for that mode, so the contact does not
-//! ring) with c dt / μ ≈ 0.7-1.5 < 2.
+//! *Position.* The grip origin p_g is tied to the handle point by an isotropic 3-D linear
+//! spring-damper, F_hand = −k (p_g − p_h) − c (v_g − v_h); the lever receives −F_hand at the
+//! handle, i.e. the torque L e_tᵀ(−F_hand) about its pivot (the radial and lateral components
+//! are taken by the pivot bearing). The grip error |p_g − p_h| is reported every step
+//! ([`StepInfo::grip_error`]); with k = 2·10⁴ N/m a 100 N hand force costs 5 mm.
 //!
+//! *Orientation.* A hand that holds a handle can turn about the handle's axis, not about the
+//! axes normal to it. The handle axis a_l is the lever's long axis x(θ) (an upright handle, as
+//! on the e-arm; [`HandleAxis::Lever`], the default) or the lab Z axis (a crossbar parallel
+//! to the pivot, [`HandleAxis::Lateral`]). The hand's own handle axis is a_h = R_grip(q) a_hand,
+//! a_hand the unit vector of the grip frame that lies along the handle in the start posture
+//! ([`Plant::initial_state`] computes it and stores it in [`PlantState::grip_axis_in_hand`], so
+//! every simulation from a state holds the handle as its start posture does). Potential
+//! U = k_r (1 − a_h·a_l) = k_r (1 − cos φ) per hand (φ the misalignment angle, reported as
+//! [`StepInfo::grip_angle`]); free about a_l by construction (U depends on a_h·a_l only).
+//! Moment on the hand τ = −∂U/∂φ = k_r (a_h × a_l) (magnitude k_r sin φ, normal to both axes)
+//! plus the damper −c_r (I − a_l a_lᵀ)(ω_hand − ω_lever), ω_lever = −θ̇_L ẑ (θ grows
+//! turning the handle forward, a rotation about −Z); the lever gets −τ, i.e. the generalised
+//! torque (−τ)·(−ẑ) = τ_z about its pivot (for the lateral axis both terms have no Z component:
+//! the crossbar turns freely in the hand as the lever swings). So the wrist and forearm torques
+//! carry the grip, and the energy balance holds ([`Plant::energy`] includes U; the damper's
+//! power −c_r |(I − a_l a_lᵀ)(ω_hand − ω_lever)|² ≤ 0).
+//!
+//! *Defaults and the explicit step.* Semi-implicit Euler on a mode ẍ = −ω² x − (c/I) ẋ is
+//! stable iff (ω dt)² + 2 c dt / I < 4 (the update matrix has det 1 − c dt / I and trace
+//! 2 − c dt / I − ω² dt²). Linear: k = 2·10⁴ N/m and c = 120 N·s/m. The stiffest linear mode is
+//! the grip point of the hand against the lever: the hand's effective mass at the grip is
+//! 0.1-0.35 kg depending on the direction (lightest when the hand turns about the wrist; de
+//! Leva's hand of a 58 kg man is 0.35 kg; the sample arm's grip-point mobility J M⁻¹ Jᵀ peaks at
+//! 3.2 kg⁻¹), the lever's along the tangent I_L / L² ≈ 0.33 kg, so the reduced mass is
+//! μ ≈ 0.08-0.17 kg, ω = √(k/μ) ≈ 340-500 rad/s and ω dt ≈ 0.5 at 1 ms; c ≈ 2√(k μ) (about
+//! critical for that mode, so the contact does not ring) with c dt / μ ≈ 0.7-1.5.
+//! Rotational: k_r = 100 N·m/rad and c_r = 0.5 N·m·s/rad. The mode is the hand turning about the
+//! grip point against the handle: on the sample arm (1.71 m, 57.6 kg, lever −0.5…0.35 rad) the
+//! largest eigenvalue of M⁻¹ J_ωᵀ (I − a_l a_lᵀ) J_ω is 740-760 (kg·m²)⁻¹, an effective inertia
+//! of 1.3·10⁻³ kg·m² (the hand and the forearm's roll; the lever's 0.047 kg·m² barely moves):
+//! ω = √(k_r / I) ≈ 270 rad/s, ω dt ≈ 0.27, c_r dt / I ≈ 0.4 (ζ ≈ 0.7); a 10 N·m wrist load
+//! (the paper's wrist limit) turns the hand 0.1 rad (6°) on the handle. Linear and rotational
+//! together: ω = 300-370 rad/s at the stiffest, ω dt < 0.4.
+//!
+//! # Joint limits: passive springs beyond them
+//!
+//! Each joint beyond its URDF range [lower, upper] gets a passive torque −k_lim (q − limit)
+//! − c_lim q̇, zero within the range (the damper acts only while the joint is beyond), added
+//! to the controller's torques inside [`Plant::step`] (the controller's torques, the effort W_J
+//! and the `tau` channels stay the active ones; [`StepInfo::limit_torque_max`] reports the
+//! passive ones). Potential ½ k_lim (q − limit)² beyond the limit, included in
+//! [`Plant::energy`]. Defaults k_lim = 200 N·m/rad, c_lim = 0.5 N·m·s/rad, from the lightest
+//! joint: 1/(M⁻¹)_jj of the wrist joints and forearm rotation on the sample arm is
+//! 0.9-1.3·10⁻³ kg·m², so ω = √(k_lim (M⁻¹)_jj) ≤ 470 rad/s, ω dt ≤ 0.47 and
+//! c_lim dt (M⁻¹)_jj ≤ 0.54 (stable by the criterion above, with the grip's modes added
+//! ω dt < 0.7); the heavy joints (shoulder, elbow: 0.02-0.1 kg·m²) are far from it. At the
+//! paper's torque limits a limit yields by τ / k_lim: 0.05 rad (3°) at the wrist's 10 N·m,
+//! 0.125 rad at the shoulder's 25 N·m. A stiffness of 0 turns the limits off (as before them);
+//! a rotational grip stiffness of 0 turns the rotational grip off (position-only, as before).
+
 //! # Clutch, ratchet, wheel
 //!
 //! Per lever a one-way clutch with gear ratio G: engaged when the lever would otherwise turn
@@ -87,7 +129,9 @@
 //! may use: the arm has light modes (forearm rotation and wrist, ~10⁻³ kg·m²; the difference
 //! of shoulder plane and rotation at low elevation), so a joint damping D needs D dt / I ≲ 1,
 //! and the shoulder must stay off elevation 0, where the mass matrix is singular
-//! ([`crate::model`]'s policy); nothing here enforces the joint limits.
+//! ([`crate::model`]'s policy): the passive limit spring on `shoulder_elv` (lower limit 1°) pushes
+//! back, but yields by the torque over k_lim, so a large elevation torque can still push the arm
+//! through 0 (see "Joint limits").
 
 use super::SimError;
 use super::chair;
@@ -122,6 +166,24 @@ pub struct PlantParams {
     pub grip_stiffness_n_per_m: f64,
     /// Grip damping c, N·s/m. Default 120 (≈ critical, see the module docs).
     pub grip_damping_ns_per_m: f64,
+    /// Rotational grip stiffness k_r, N·m/rad (the moment k_r sin φ at a misalignment φ of the
+    /// hand's handle axis; 0 turns the rotational grip off). Default 100 (see the module docs).
+    pub grip_rot_stiffness_nm_per_rad: f64,
+    /// Rotational grip damping c_r, N·m·s/rad, on the hand's rotation relative to the lever about
+    /// the axes normal to the handle. Default 0.5 (see the module docs).
+    pub grip_rot_damping_nms_per_rad: f64,
+    /// Which way the handle runs (the axis the hand may turn about freely). Default `lever`.
+    pub grip_handle_axis: HandleAxis,
+    /// Joint-limit spring stiffness, N·m/rad, acting beyond each joint's URDF [lower, upper]
+    /// only (0 turns the passive limits off). Default 200 (see the module docs).
+    pub joint_limit_stiffness_nm_per_rad: f64,
+    /// Joint-limit damping, N·m·s/rad, acting only while a joint is beyond a limit. Default 0.5.
+    pub joint_limit_damping_nms_per_rad: f64,
+    /// Controller update interval, s: the controller (oscillators, feedback, phase rule) is
+    /// stepped every round(control_dt / dt) plant steps with that step width and its torques
+    /// are held in between (the paper's "step width 0.05 s" read as a control rate). 0 (the
+    /// default) = every plant step; otherwise a multiple of `dt_s` (within 10⁻⁹ s), ≤ 0.1 s.
+    pub control_dt_s: f64,
     /// Grip frames of the arm model (right, left). Default `grip_r`, `grip_l`.
     pub grip_frames: [String; 2],
     /// false: the levers never drive the wheel (for tests and free-swing studies).
@@ -170,6 +232,12 @@ impl PlantParams {
             lever_inertia_kgm2,
             grip_stiffness_n_per_m: 2.0e4,
             grip_damping_ns_per_m: 120.0,
+            grip_rot_stiffness_nm_per_rad: 100.0,
+            grip_rot_damping_nms_per_rad: 0.5,
+            grip_handle_axis: HandleAxis::Lever,
+            joint_limit_stiffness_nm_per_rad: 200.0,
+            joint_limit_damping_nms_per_rad: 0.5,
+            control_dt_s: 0.0,
             grip_frames: ["grip_r".into(), "grip_l".into()],
             clutch_enabled: true,
             gear_ratio: 1.0,
@@ -232,6 +300,20 @@ impl PlantParams {
         }
         check("grip_stiffness_n_per_m", self.grip_stiffness_n_per_m, 0.0, 1e7, false)?;
         check("grip_damping_ns_per_m", self.grip_damping_ns_per_m, 0.0, 1e5, false)?;
+        check("grip_rot_stiffness_nm_per_rad", self.grip_rot_stiffness_nm_per_rad, 0.0, 1e4, false)?;
+        check("grip_rot_damping_nms_per_rad", self.grip_rot_damping_nms_per_rad, 0.0, 100.0, false)?;
+        check("joint_limit_stiffness_nm_per_rad", self.joint_limit_stiffness_nm_per_rad, 0.0, 1e5, false)?;
+        check("joint_limit_damping_nms_per_rad", self.joint_limit_damping_nms_per_rad, 0.0, 1e3, false)?;
+        check("control_dt_s", self.control_dt_s, 0.0, 0.1, false)?;
+        if self.control_dt_s > 0.0 {
+            let m = (self.control_dt_s / self.dt_s).round();
+            if m < 1.0 || (m * self.dt_s - self.control_dt_s).abs() > 1e-9 {
+                return Err(SettingError::new(
+                    "plant.control_dt_s",
+                    format!("{} is not a multiple of dt_s = {} (or 0 for every step)", self.control_dt_s, self.dt_s),
+                ));
+            }
+        }
         check("gear_ratio", self.gear_ratio, 0.0, 100.0, true)?;
         check("wheel_radius_m", self.wheel_radius_m, 0.0, 2.0, true)?;
         check("total_mass_kg", self.total_mass_kg, 0.0, 1000.0, true)?;
@@ -247,6 +329,24 @@ impl PlantParams {
         }
         Ok(())
     }
+}
+
+impl PlantParams {
+    /// Plant steps per controller update: round(control_dt / dt), 1 when `control_dt_s` is 0.
+    pub fn control_every(&self) -> usize {
+        if self.control_dt_s > 0.0 { ((self.control_dt_s / self.dt_s).round() as usize).max(1) } else { 1 }
+    }
+}
+
+/// The handle's axis: the direction about which the hand may turn freely on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HandleAxis {
+    /// Along the lever's long axis x(θ) (an upright handle, as on the e-arm).
+    #[default]
+    Lever,
+    /// The lab Z axis, parallel to the lever pivot (a crossbar).
+    Lateral,
 }
 
 /// The plant's state (SI units; index 0 right, 1 left).
@@ -268,6 +368,11 @@ pub struct PlantState {
     pub wheel_rate: f64,
     /// Distance travelled r θ_W, m.
     pub distance: f64,
+    /// Per hand, the unit vector of the grip frame (hand axes) that lies along the handle axis in
+    /// the start posture ([`Plant::initial_state`]); the rotational grip holds it along the handle.
+    /// Zero (the serde default, for states saved before it existed): no rotational grip.
+    #[serde(default)]
+    pub grip_axis_in_hand: [[f64; 3]; 2],
 }
 
 /// What happened in one step (index 0 right, 1 left).
@@ -287,6 +392,16 @@ pub struct StepInfo {
     pub grip_force: [[f64; 3]; 2],
     /// |p_grip − p_handle| at the start of the step, m.
     pub grip_error: [f64; 2],
+    /// Rotational grip error at the start of the step: the angle between the hand's handle axis
+    /// and the handle, rad (0 with the rotational grip off).
+    pub grip_angle: [f64; 2],
+    /// Rotational grip moment on the hand (spring + damper), N·m, world axes (the lever gets
+    /// minus its Z component about the pivot).
+    pub grip_moment: [[f64; 3]; 2],
+    /// Largest |passive joint-limit torque| of the step, N·m (0 when every joint is within its
+    /// limits), and the joint (model index) it acts on.
+    pub limit_torque_max: f64,
+    pub limit_joint: Option<usize>,
 }
 
 impl StepInfo {
@@ -298,6 +413,10 @@ impl StepInfo {
             ratchet_torque: f64::NAN,
             grip_force: [[f64::NAN; 3]; 2],
             grip_error: [f64::NAN; 2],
+            grip_angle: [f64::NAN; 2],
+            grip_moment: [[f64::NAN; 3]; 2],
+            limit_torque_max: f64::NAN,
+            limit_joint: None,
         }
     }
 }
@@ -312,6 +431,9 @@ pub struct Plant<'m> {
     pivot: [V3; 2],
     fext: Vec<ExternalWrench>,
     tau: Vec<f64>,
+    /// Joint position limits (rad, model order).
+    lower: Vec<f64>,
+    upper: Vec<f64>,
     clutch: ClutchSystem,
     /// Slope force m g sin α and rolling resistance m g C_rr cos α at the rim, N.
     slope_force: f64,
@@ -323,6 +445,31 @@ pub struct Plant<'m> {
 fn lever_axes(theta: f64) -> (V3, V3) {
     let (s, c) = theta.sin_cos();
     (V3::new(s, c, 0.0), V3::new(c, -s, 0.0))
+}
+
+/// The rotational grip of one hand: a_h the hand's handle axis (world), a_l the handle's axis,
+/// w_rel the hand's angular velocity relative to the lever (rad/s, world), k_r, c_r. Returns the
+/// moment on the hand (N·m, world), k_r (a_h × a_l) − c_r (I − a_l a_lᵀ) w_rel, and the
+/// misalignment angle (rad).
+#[inline]
+fn grip_rotation_moment(a_h: &V3, a_l: &V3, w_rel: &V3, kr: f64, cr: f64) -> (V3, f64) {
+    let cross = a_h.cross(a_l);
+    let w_perp = w_rel - a_l * a_l.dot(w_rel);
+    (cross * kr - w_perp * cr, cross.norm().atan2(a_h.dot(a_l)))
+}
+
+/// The passive limit torque of a joint at q (rad), q̇ (rad/s) against [lower, upper]:
+/// −k (q − limit) − c q̇ beyond a limit, 0 within; and the excess q − limit (0 within).
+#[inline]
+pub fn joint_limit_torque(q: f64, qd: f64, lower: f64, upper: f64, k: f64, c: f64) -> (f64, f64) {
+    let excess = if q > upper {
+        q - upper
+    } else if q < lower {
+        q - lower
+    } else {
+        return (0.0, 0.0);
+    };
+    (-k * excess - c * qd, excess)
 }
 
 impl<'m> Plant<'m> {
@@ -358,6 +505,8 @@ impl<'m> Plant<'m> {
                 ExternalWrench::at_frame(grip[1], V3::zeros(), V3::zeros()),
             ],
             tau: vec![0.0; n],
+            lower: model.joints().iter().map(|j| j.limits.lower).collect(),
+            upper: model.joints().iter().map(|j| j.limits.upper).collect(),
             clutch,
             slope_force: m * g * alpha.sin(),
             rolling_force: m * g * params.rolling_coeff * alpha.cos(),
@@ -392,6 +541,28 @@ impl<'m> Plant<'m> {
         [p.x, p.y, p.z]
     }
 
+    /// The handle's axis of lever `side` at angle `theta` (rad), lab unit vector.
+    fn handle_axis(&self, theta: f64) -> V3 {
+        match self.params.grip_handle_axis {
+            HandleAxis::Lever => lever_axes(theta).0,
+            HandleAxis::Lateral => V3::z(),
+        }
+    }
+
+    /// World rotation of grip frame `side` from the joint placements in `data.o_mi`.
+    fn grip_rotation(&self, side: usize) -> Matrix3<f64> {
+        let f = &self.model.frames()[self.grip[side]];
+        match f.parent {
+            Some(j) => self.data.o_mi[j].rotation * f.placement.rotation,
+            None => f.placement.rotation,
+        }
+    }
+
+    /// The joint position limits (rad, model order): (lower, upper).
+    pub fn joint_limits(&self) -> (&[f64], &[f64]) {
+        (&self.lower, &self.upper)
+    }
+
     /// World position of grip frame `side`'s origin from the joint placements in `data.o_mi`
     /// (run forward kinematics first), m.
     fn grip_world(&self, side: usize) -> V3 {
@@ -415,6 +586,7 @@ impl<'m> Plant<'m> {
         let p = &self.params;
         let dt = p.dt_s;
         let (k, c, len) = (p.grip_stiffness_n_per_m, p.grip_damping_ns_per_m, p.lever_length_m);
+        let (kr, cr) = (p.grip_rot_stiffness_nm_per_rad, p.grip_rot_damping_nms_per_rad);
         let gravity = model.gravity();
         // grip springs from the positions and velocities at the start of the step
         if dynamics::forward_kinematics_velocity(model, &mut self.data, &state.q, &state.qd).is_err() {
@@ -425,19 +597,47 @@ impl<'m> Plant<'m> {
         for (s, torque) in lever_torque.iter_mut().enumerate() {
             // the grip frame's origin from its joint's placement (only these two frames are needed)
             let pg = self.grip_world(s);
-            let vg = match dynamics::frame_velocity_world(model, &self.data, self.grip[s], &V3::zeros()) {
-                Ok(v) => v.lin,
-                Err(_) => return StepInfo::nan(),
+            let Ok(vel) = dynamics::frame_velocity_world(model, &self.data, self.grip[s], &V3::zeros()) else {
+                return StepInfo::nan();
             };
             let (x, et) = lever_axes(state.lever_angle[s]);
             let ph = self.pivot[s] + x * len;
             let vh = et * (len * state.lever_rate[s]);
             let e = pg - ph;
-            let f_hand = -(e * k) - (vg - vh) * c;
+            let f_hand = -(e * k) - (vel.lin - vh) * c;
             self.fext[s].force = f_hand;
             info.grip_force[s] = [f_hand.x, f_hand.y, f_hand.z];
             info.grip_error[s] = e.norm();
-            *torque = len * et.dot(&(-f_hand)) + p.lever_mass_kg * p.lever_com_m * gravity.dot(&et);
+            // the rotational grip: the hand's handle axis towards the handle's, a pure moment
+            let a_hand = V3::from(state.grip_axis_in_hand[s]);
+            let (m_hand, angle) = if kr > 0.0 && a_hand != V3::zeros() {
+                let a_h = self.grip_rotation(s) * a_hand;
+                // the lever turns about −Z as θ grows (x(θ) = (sin θ, cos θ, 0)): ω_lever = −θ̇ ẑ
+                let w_rel = vel.ang + V3::z() * state.lever_rate[s];
+                grip_rotation_moment(&a_h, &self.handle_axis(state.lever_angle[s]), &w_rel, kr, cr)
+            } else {
+                (V3::zeros(), 0.0)
+            };
+            self.fext[s].moment = m_hand;
+            info.grip_moment[s] = [m_hand.x, m_hand.y, m_hand.z];
+            info.grip_angle[s] = angle;
+            // the lever gets −m_hand; its generalised torque about θ is (−m_hand)·(−ẑ)
+            *torque = len * et.dot(&(-f_hand)) + m_hand.z + p.lever_mass_kg * p.lever_com_m * gravity.dot(&et);
+        }
+        // passive joint limits on top of the controller's torques
+        info.limit_torque_max = 0.0;
+        let (kl, cl) = (p.joint_limit_stiffness_nm_per_rad, p.joint_limit_damping_nms_per_rad);
+        if kl > 0.0 {
+            for i in 0..n {
+                let (t, _) = joint_limit_torque(state.q[i], state.qd[i], self.lower[i], self.upper[i], kl, cl);
+                if t != 0.0 {
+                    self.tau[i] += t;
+                    if t.abs() > info.limit_torque_max {
+                        info.limit_torque_max = t.abs();
+                        info.limit_joint = Some(i);
+                    }
+                }
+            }
         }
         let Ok(qdd) = dynamics::aba(model, &mut self.data, &state.q, &state.qd, &self.tau, &self.fext) else {
             return StepInfo::nan();
@@ -474,9 +674,10 @@ impl<'m> Plant<'m> {
     }
 
     /// Total mechanical energy of `state`, J: arms kinetic + potential (model gravity, world
-    /// origin datum), levers ½ I_L θ̇² − m_L gᵀ(pivot + c x(θ)), grip springs ½ k |p_g − p_h|²,
-    /// chair + user + wheels ½ M_eq θ̇_W² + m g sin α · r θ_W (height gained on the slope).
-    /// NaN for a state of the wrong size.
+    /// origin datum), levers ½ I_L θ̇² − m_L gᵀ(pivot + c x(θ)), grip springs ½ k |p_g − p_h|²
+    /// and k_r (|a_hand| − a_h·a_l) (= k_r (1 − cos φ)), joint-limit springs ½ k_lim (q − limit)²
+    /// beyond the limits, chair + user + wheels ½ M_eq θ̇_W² + m g sin α · r θ_W (height gained
+    /// on the slope). NaN for a state of the wrong size.
     pub fn energy(&mut self, state: &PlantState) -> f64 {
         let model = self.model;
         let Ok(arms) = dynamics::mechanical_energy(model, &mut self.data, &state.q, &state.qd) else {
@@ -494,6 +695,19 @@ impl<'m> Plant<'m> {
             e += 0.5 * p.lever_inertia_kgm2 * w * w - p.lever_mass_kg * g.dot(&(self.pivot[s] + x * p.lever_com_m));
             let d = self.data.o_mf[self.grip[s]].translation - (self.pivot[s] + x * p.lever_length_m);
             e += 0.5 * p.grip_stiffness_n_per_m * d.norm_squared();
+            if p.grip_rot_stiffness_nm_per_rad > 0.0 {
+                let a_hand = V3::from(state.grip_axis_in_hand[s]);
+                let a_h = self.data.o_mf[self.grip[s]].rotation * a_hand;
+                e += p.grip_rot_stiffness_nm_per_rad
+                    * (a_hand.norm() - a_h.dot(&self.handle_axis(state.lever_angle[s])));
+            }
+        }
+        let kl = p.joint_limit_stiffness_nm_per_rad;
+        if kl > 0.0 {
+            for (i, q) in state.q.iter().enumerate() {
+                let (_, excess) = joint_limit_torque(*q, 0.0, self.lower[i], self.upper[i], kl, 0.0);
+                e += 0.5 * kl * excess * excess;
+            }
         }
         let w = state.wheel_rate;
         e + 0.5 * self.clutch.wheel_inertia * w * w + self.slope_force * p.wheel_radius_m * state.wheel_angle
@@ -552,6 +766,13 @@ impl<'m> Plant<'m> {
         if err[0] > 1e-8 || err[1] > 1e-8 {
             return Err(SimError::Unreachable { lever_angles, residuals: err });
         }
+        // the hand's axis along the handle in this posture, in the grip frame's axes
+        dynamics::forward_kinematics(model, &mut self.data, &q).map_err(de)?;
+        let mut grip_axis_in_hand = [[0.0; 3]; 2];
+        for (s, a) in grip_axis_in_hand.iter_mut().enumerate() {
+            let v = self.grip_rotation(s).tr_mul(&self.handle_axis(lever_angles[s])).normalize();
+            *a = [v.x, v.y, v.z];
+        }
         Ok(PlantState {
             t: 0.0,
             q,
@@ -561,6 +782,7 @@ impl<'m> Plant<'m> {
             wheel_angle: 0.0,
             wheel_rate: 0.0,
             distance: 0.0,
+            grip_axis_in_hand,
         })
     }
 }

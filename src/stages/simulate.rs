@@ -21,7 +21,9 @@
 //! ```
 //! Outputs: `<name>.parquet` (the channels of [`crate::sim::run`]) and `<name>.summary.json` (metrics
 //! W_J, D, I = W_J / D, positive work, ∫τ², pushes, clutch engagement, grip error, the parameters),
-//! where `<name>` is the params file's stem; written atomically.
+//! where `<name>` is the params file's stem; written atomically. A run that diverges is not a
+//! failure: what was simulated is written (the summary's `divergence` says when and why, with the
+//! last valid state) and the message says so.
 
 use super::outputs::{model, simulate::*};
 use super::{StageCtx, StageError};
@@ -118,8 +120,14 @@ pub fn run_simulation(
     })?;
     crate::atomic::write_bytes(&sj, &bytes).map_err(|e| StageError::io(&sj, e))?;
     let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
+    let ran = match &r.divergence {
+        None => format!("{secs} s"),
+        Some(d) => {
+            format!("diverged at t = {:.3} s of {secs} s ({}; written up to the last valid step)", d.t_s, d.description)
+        }
+    };
     Ok(format!(
-        "{}: {secs} s, distance {:.2} m, W_J {:.1} J, I = {:.1} J/m, {} pushes, max grip error {:.1} mm -> {}",
+        "{}: {ran}, distance {:.2} m, W_J {:.1} J, I = {:.1} J/m, {} pushes, max grip error {:.1} mm -> {}",
         sub.id,
         f("distance_m"),
         f("work_abs_j"),

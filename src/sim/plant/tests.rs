@@ -23,16 +23,22 @@ fn q_guess(model: &Model) -> Vec<f64> {
 
 /// Two planar 2-link arms (shoulder and elbow about Z, links of 0.3 m along −Y at q = 0,
 /// 2.0 and 1.5 kg) hanging in the levers' swing planes, with `grip_r` / `grip_l` at the
-/// forearm tips: a model whose mass matrix is never singular.
+/// forearm tips: a model whose mass matrix is never singular. Joint limits ±3 rad.
 fn planar_arms(z: f64) -> Model {
+    planar_arms_with(z, 3.0)
+}
+
+/// [`planar_arms`] with the right elbow's upper limit at `elbow_r_upper` (rad).
+fn planar_arms_with(z: f64, elbow_r_upper: f64) -> Model {
     let arm = |sfx: &str, z: f64| {
+        let el_hi = if sfx == "_r" { elbow_r_upper } else { 3.0 };
         format!(
             r#"<joint name="sh{sfx}" type="revolute"><parent link="world"/><child link="ua{sfx}"/>
              <origin xyz="-0.30 0.90 {z}"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
              <link name="ua{sfx}"><inertial><origin xyz="0 -0.15 0"/><mass value="2.0"/>
              <inertia ixx="0.015" iyy="0.002" izz="0.015" ixy="0" ixz="0" iyz="0"/></inertial></link>
              <joint name="el{sfx}" type="revolute"><parent link="ua{sfx}"/><child link="fa{sfx}"/>
-             <origin xyz="0 -0.30 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+             <origin xyz="0 -0.30 0"/><axis xyz="0 0 1"/><limit lower="-3" upper="{el_hi}" effort="1" velocity="1"/></joint>
              <link name="fa{sfx}"><inertial><origin xyz="0 -0.13 0"/><mass value="1.5"/>
              <inertia ixx="0.011" iyy="0.0015" izz="0.011" ixy="0" ixz="0" iyz="0"/></inertial></link>
              <joint name="gj{sfx}" type="fixed"><parent link="fa{sfx}"/><child link="grip{sfx}"/><origin xyz="0 -0.30 0"/></joint>
@@ -62,6 +68,21 @@ fn defaults_validate_and_reject_bad_values() {
         let e = b.validate().unwrap_err();
         assert_eq!(e.key, format!("plant.{f}"), "{e}");
     }
+    // the controller interval: 0 or a multiple of dt, at most 0.1 s
+    for (v, ok) in
+        [(0.0, true), (0.001, true), (0.05, true), (0.1, true), (0.0015, false), (0.2, false), (-0.05, false)]
+    {
+        let b = PlantParams { control_dt_s: v, ..p.clone() };
+        assert_eq!(b.validate().is_ok(), ok, "control_dt_s {v}");
+    }
+    assert_eq!(PlantParams { control_dt_s: 0.05, ..p.clone() }.control_every(), 50);
+    assert_eq!(p.control_every(), 1);
+    // the handle axis from TOML, and a state saved before the rotational grip still loads
+    let t: toml::Table = toml::from_str("grip_handle_axis = \"lateral\"").unwrap();
+    assert_eq!(p.clone().with_overrides(&[(&t, "test")]).unwrap().grip_handle_axis, HandleAxis::Lateral);
+    let old = r#"{"t":0.0,"q":[0.1],"qd":[0.0],"lever_angle":[0.0,0.0],"lever_rate":[0.0,0.0],"wheel_angle":0.0,"wheel_rate":0.0,"distance":0.0}"#;
+    let st: PlantState = serde_json::from_str(old).unwrap();
+    assert_eq!(st.grip_axis_in_hand, [[0.0; 3]; 2]);
     let back: PlantParams = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
     assert_eq!(back, p);
 }
@@ -87,58 +108,232 @@ fn initial_state_puts_grips_on_handles() {
 
 mod physics {
     use super::*;
+
+    impl Plant<'_> {
+        /// One step from a copy of `state` (the state is not changed): what the plant computed.
+        fn clone_step(&mut self, state: &PlantState, tau: &[f64]) -> StepInfo {
+            let mut s = state.clone();
+            self.step(&mut s, tau)
+        }
+    }
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// Runs the free swing for 5 s at step `dt`: (max |E − E0|, |E0|, max kinetic energy, max grip
-    /// error).
-    fn free_swing(dt: f64) -> (f64, f64, f64, f64) {
+    /// The free swing's plant: planar arms (see [`planar_arms`]) with the right elbow's upper limit
+    /// at 1.5 rad (inside the 0.8-1.7 rad the elbow sweeps without it, so the limit spring
+    /// works), clutch off, no rolling resistance, step `dt`; `damped`: the default grip, rotational
+    /// grip and limit dampers, else none (springs only).
+    fn free_swing_plant(dt: f64, damped: bool) -> (Model, PlantParams) {
         let (_, mut params) = arm_setup();
-        let model = planar_arms(params.pivot_m[0][2]);
+        let model = planar_arms_with(params.pivot_m[0][2], 1.5);
         params.clutch_enabled = false;
-        params.grip_damping_ns_per_m = 0.0;
+        if !damped {
+            params.grip_damping_ns_per_m = 0.0;
+            params.grip_rot_damping_nms_per_rad = 0.0;
+            params.joint_limit_damping_nms_per_rad = 0.0;
+        }
         params.rolling_coeff = 0.0;
         params.dt_s = dt;
+        (model, params)
+    }
+
+    /// What a free swing measured.
+    struct Swing {
+        /// max |E − E0|, |E0|, max kinetic energy (J), max grip error (m), max rotational grip
+        /// error (rad), max limit torque (N·m), E at every step (J).
+        max_dev: f64,
+        e0: f64,
+        max_t: f64,
+        max_err: f64,
+        max_angle: f64,
+        max_limit: f64,
+        energy: Vec<f64>,
+    }
+
+    /// Runs the free swing for 5 s ([`free_swing_plant`]).
+    fn free_swing(dt: f64, damped: bool) -> Swing {
+        let (model, params) = free_swing_plant(dt, damped);
         let mut plant = Plant::new(&model, params).unwrap();
         let mut st = plant.initial_state([0.5, -0.4], &[0.5, 1.0, 0.5, 1.0]).unwrap();
         let tau = vec![0.0; model.nq()];
         let e0 = plant.energy(&st);
         let steps = (5.0 / dt).round() as usize;
-        let (mut max_dev, mut max_t, mut max_err) = (0.0f64, 0.0f64, 0.0f64);
+        let mut w = Swing {
+            max_dev: 0.0,
+            e0: e0.abs(),
+            max_t: 0.0,
+            max_err: 0.0,
+            max_angle: 0.0,
+            max_limit: 0.0,
+            energy: vec![],
+        };
         let mut d = Data::new(&model);
         let il = plant.params().lever_inertia_kgm2;
         for _ in 0..steps {
             let info = plant.step(&mut st, &tau);
-            max_err = max_err.max(info.grip_error[0]).max(info.grip_error[1]);
+            w.max_err = w.max_err.max(info.grip_error[0]).max(info.grip_error[1]);
+            w.max_angle = w.max_angle.max(info.grip_angle[0]).max(info.grip_angle[1]);
+            w.max_limit = w.max_limit.max(info.limit_torque_max);
             assert!(!info.clutch_engaged[0] && !info.clutch_engaged[1] && info.clutch_torque == [0.0; 2]);
             assert_eq!((st.wheel_rate, st.wheel_angle), (0.0, 0.0)); // parked on the ratchet
-            max_dev = max_dev.max((plant.energy(&st) - e0).abs());
+            let e = plant.energy(&st);
+            w.energy.push(e);
+            w.max_dev = w.max_dev.max((e - e0).abs());
             let t_levers: f64 = st.lever_rate.iter().map(|w| 0.5 * il * w * w).sum();
-            max_t = max_t.max(dynamics::kinetic_energy(&model, &mut d, &st.q, &st.qd).unwrap() + t_levers);
+            w.max_t = w.max_t.max(dynamics::kinetic_energy(&model, &mut d, &st.q, &st.qd).unwrap() + t_levers);
         }
-        (max_dev, e0.abs(), max_t, max_err)
+        w
     }
 
-    /// Free swing (clutch off), no joint torques, no grip damping: arms + levers + springs
-    /// conserve energy (the wheel stays parked on the ratchet). Planar arms (see
-    /// [`planar_arms`]): the 7-DOF arms fall through the shoulder singularity without torques.
-    /// Semi-implicit Euler is first order: its energy error scales with dt.
+    /// Free swing (clutch off), no joint torques, no damping: arms + levers + the grip's linear
+    /// and rotational springs + the right elbow's limit spring conserve energy (the wheel stays
+    /// parked on the ratchet); the rotational grip and the limit spring both work in the swing.
+    /// Planar arms (see [`planar_arms`]): the 7-DOF arms fall through the shoulder singularity
+    /// without torques. Semi-implicit Euler is first order: its energy error scales with dt.
     #[test]
     fn free_swing_conserves_energy() {
-        let (dev3, e0, t3, err3) = free_swing(1e-3);
-        let (dev4, _, t4, err4) = free_swing(1e-4);
+        let s3 = free_swing(1e-3, false);
+        let s4 = free_swing(1e-4, false);
+        let (dev3, e0, t3, dev4, t4) = (s3.max_dev, s3.e0, s3.max_t, s4.max_dev, s4.max_t);
         eprintln!(
             "energy: |E0| {e0:.3} J, peak T {t3:.3} J; max |dE| {dev3:.3e} J (dt 1 ms), {dev4:.3e} J (dt 0.1 ms); \
-             grip error {err3:.2e} / {err4:.2e} m"
+             grip error {:.2e} / {:.2e} m, grip angle up to {:.3} rad, limit torque up to {:.2} N·m",
+            s3.max_err, s4.max_err, s3.max_angle, s3.max_limit
         );
-        assert!(t3 > 0.5, "the swing must move: peak kinetic energy {t3} J");
-        // relative to the total energy (datum: world origin), at the default 1 ms step
-        assert!(dev3 / e0 < 1e-4, "{}", dev3 / e0);
+        assert!(t3 > 0.2, "the swing must move: peak kinetic energy {t3} J");
+        // both conservative additions are loaded in the swing
+        assert!(s3.max_angle > 0.02, "rotational grip {} rad", s3.max_angle);
+        assert!(s3.max_limit > 1.0, "limit torque {} N·m", s3.max_limit);
+        // relative to the total energy (datum: world origin), at the default 1 ms step; the limit
+        // spring's onset (a kink in the force) costs a factor 2.5 against the smooth swing
+        // (max |dE| 1.06e-2 J against 4.0e-3 J with the elbow limit out of reach)
+        assert!(dev3 / e0 < 3e-4, "{}", dev3 / e0);
         // relative to the energy that moves (peak kinetic), at 0.1 ms
-        assert!(dev4 / t4 < 1e-3, "{}", dev4 / t4);
+        assert!(dev4 / t4 < 3e-3, "{}", dev4 / t4);
         // first order: ten times smaller step, about ten times smaller error
         let ratio = dev3 / dev4;
         assert!((5.0..20.0).contains(&ratio), "{ratio}");
+    }
+
+    /// The same swing with the grip, rotational-grip and joint-limit dampers on (defaults): the
+    /// energy never rises (beyond the integrator's own wobble, bounded by the undamped swing's
+    /// error at that step) and the dampers take a clear part of it.
+    #[test]
+    fn damped_swing_never_gains_energy() {
+        let dt = 1e-4;
+        let undamped = free_swing(dt, false);
+        let s = free_swing(dt, true);
+        let tol = undamped.max_dev;
+        let mut low = s.energy[0];
+        let mut worst_rise = 0.0f64;
+        for e in &s.energy {
+            worst_rise = worst_rise.max(e - low);
+            low = low.min(*e);
+        }
+        let lost = s.energy[0] - s.energy[s.energy.len() - 1];
+        eprintln!(
+            "damped: worst rise {worst_rise:.3e} J (tolerance {tol:.3e} J), lost {lost:.3} J of peak T {:.3} J",
+            s.max_t
+        );
+        assert!(worst_rise <= tol, "{worst_rise} > {tol}");
+        assert!(lost > 0.05 * s.max_t, "{lost}");
+    }
+
+    /// The rotational grip, statically: the hand's handle axis turned by φ from the handle about
+    /// an axis n normal to it gets the restoring moment k_r sin φ about −n (≈ k_r φ), with no
+    /// component along the handle; turned about the handle's own axis it gets none; the lever
+    /// gets the moment's reaction about its pivot. On the 7-DOF arm at rest (so no damping).
+    #[test]
+    fn rotational_grip_moment_is_k_phi_normal_to_the_handle() {
+        let (model, params) = arm_setup();
+        let kr = params.grip_rot_stiffness_nm_per_rad;
+        assert!(kr > 0.0);
+        for axis in [HandleAxis::Lever, HandleAxis::Lateral] {
+            let mut plant = Plant::new(&model, PlantParams { grip_handle_axis: axis, ..params.clone() }).unwrap();
+            let st0 = plant.initial_state([0.2, -0.1], &q_guess(&model)).unwrap();
+            let tau = vec![0.0; model.nq()];
+            // in the start posture the hand holds the handle: no moment
+            let info = plant.clone_step(&st0, &tau);
+            for s in 0..2 {
+                assert!(info.grip_angle[s] < 1e-9 && V3::from(info.grip_moment[s]).norm() < 1e-6 * kr, "{info:?}");
+            }
+            let mut d = Data::new(&model);
+            dynamics::frames_forward_kinematics(&model, &mut d, &st0.q).unwrap();
+            let phi = 0.01;
+            for s in 0..2 {
+                let a_l = match axis {
+                    HandleAxis::Lever => lever_axes(st0.lever_angle[s]).0,
+                    HandleAxis::Lateral => V3::z(),
+                };
+                let r_g = d.o_mf[model.frame_index(["grip_r", "grip_l"][s]).unwrap()].rotation;
+                // two normals and the handle axis itself
+                let n1 = a_l.cross(&V3::new(0.3, -0.2, 0.9)).normalize();
+                let n2 = a_l.cross(&n1);
+                for (n, normal) in [(n1, true), (n2, true), (a_l, false)] {
+                    let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(n), phi);
+                    let mut st = st0.clone();
+                    // the hand's handle axis as if the hand were turned by φ about n
+                    let a = r_g.transpose() * (rot * a_l);
+                    st.grip_axis_in_hand[s] = [a.x, a.y, a.z];
+                    let info = plant.clone_step(&st, &tau);
+                    let m = V3::from(info.grip_moment[s]);
+                    if normal {
+                        let expect = -n * (kr * phi.sin());
+                        assert!((m - expect).norm() < 1e-9 * kr, "{axis:?} side {s}: {m} vs {expect}");
+                        assert!(m.dot(&a_l).abs() < 1e-12 * kr);
+                        assert!((info.grip_angle[s] - phi).abs() < 1e-12, "{}", info.grip_angle[s]);
+                        assert!((m.norm() - kr * phi).abs() < 1e-4 * kr * phi); // ≈ k_r φ
+                    } else {
+                        assert!(m.norm() < 1e-12 * kr, "about the handle axis: {m}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The joint-limit spring: a joint pushed past its upper limit by δ (at rest) gets −k δ; moving
+    /// further out at q̇ it gets −k δ − c q̇; the arm's accelerations change by M⁻¹ e_j (−k δ)
+    /// (mass matrix by CRBA); inside the limits nothing.
+    #[test]
+    fn joint_limit_spring_pushes_back_by_k_delta() {
+        let (_, mut params) = arm_setup();
+        let model = planar_arms_with(params.pivot_m[0][2], 1.5);
+        params.clutch_enabled = false;
+        let (k, c) = (params.joint_limit_stiffness_nm_per_rad, params.joint_limit_damping_nms_per_rad);
+        assert!(k > 0.0 && c > 0.0);
+        let mut plant = Plant::new(&model, params.clone()).unwrap();
+        let mut free = Plant::new(&model, PlantParams { joint_limit_stiffness_nm_per_rad: 0.0, ..params }).unwrap();
+        let st0 = plant.initial_state([0.3, -0.3], &[0.5, 1.0, 0.5, 1.0]).unwrap();
+        let tau = vec![0.0; model.nq()];
+        let delta = 0.03;
+        let elbow = 1;
+        let mut st = st0.clone();
+        st.q[elbow] = 1.5 + delta;
+        let info = plant.clone_step(&st, &tau);
+        assert_eq!(info.limit_joint, Some(elbow));
+        assert!((info.limit_torque_max - k * delta).abs() < 1e-9 * k * delta, "{info:?}");
+        // the acceleration change against the same plant without limits: M⁻¹ e_j (−k δ)
+        let (mut a, mut b) = (st.clone(), st.clone());
+        plant.step(&mut a, &tau);
+        free.step(&mut b, &tau);
+        let mut d = Data::new(&model);
+        let minv = dynamics::crba(&model, &mut d, &st.q).unwrap().clone().try_inverse().unwrap();
+        for i in 0..model.nq() {
+            let dqdd = (a.qd[i] - b.qd[i]) / plant.params().dt_s;
+            let expect = minv[(i, elbow)] * (-k * delta);
+            assert!((dqdd - expect).abs() < 1e-6 * (k * delta * minv[(elbow, elbow)]), "joint {i}: {dqdd} vs {expect}");
+        }
+        // moving outwards: spring and damper
+        st.qd[elbow] = 0.7;
+        let info = plant.clone_step(&st, &tau);
+        assert!((info.limit_torque_max - (k * delta + c * 0.7)).abs() < 1e-9, "{info:?}");
+        // the lower limit: pushed below by δ gets +k δ
+        let (t, e) = joint_limit_torque(-3.0 - delta, 0.0, -3.0, 3.0, k, c);
+        assert!((t - k * delta).abs() < 1e-9 && (e + delta).abs() < 1e-12);
+        // inside: nothing, whatever the rate
+        let info = plant.clone_step(&st0, &tau);
+        assert_eq!((info.limit_torque_max, info.limit_joint), (0.0, None));
+        assert_eq!(joint_limit_torque(1.0, 5.0, -3.0, 3.0, k, c), (0.0, 0.0));
     }
 
     /// The 7-DOF arms with conservative joint springs τ = −K (q − q0) (they keep the shoulders off
@@ -149,6 +344,8 @@ mod physics {
         let (model, mut params) = arm_setup();
         params.clutch_enabled = false;
         params.grip_damping_ns_per_m = 0.0;
+        params.grip_rot_damping_nms_per_rad = 0.0;
+        params.joint_limit_damping_nms_per_rad = 0.0;
         params.dt_s = 1e-4;
         let dt = params.dt_s;
         let mut plant = Plant::new(&model, params).unwrap();
@@ -212,6 +409,7 @@ mod physics {
             wheel_angle: 0.0,
             wheel_rate: w0,
             distance: 0.0,
+            grip_axis_in_hand: [[0.0; 3]; 2],
         };
         let tau = [0.0; 4];
         let t_stop = w0 / -acc;
