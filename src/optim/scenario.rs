@@ -8,8 +8,11 @@
 //!
 //! * `paper`: the conditions of the paper's Fig. 5 (section IV: its simulation "did not consider
 //!   the driving resistance and the speed limitation"): no slope, no rolling resistance, no target
-//!   speed, the wheel at rest at the start, a 1.0 s horizon, the paper's GA setting (population 30)
-//!   and its fixed ±25 / ±20 / ±10 N·m limits. One completed push/recovery cycle is required in
+//!   speed, the 1:1 clutch of its constraints (1)-(2), the wheel at rest at the start, a 1.0 s
+//!   horizon, the paper's GA setting (population 30; a cap of 200 generations with the stop rule,
+//!   since at the paper's 100 the search is still falling) and its fixed ±25 / ±20 / ±10 N·m
+//!   limits, the levers starting at −0.5 rad (29° backward in the paper's sign, inside its
+//!   −5°…55°). One completed push/recovery cycle is required in
 //!   the horizon (`min_cycles = 1`: the paper's 0.6 s motion completes one cycle in its 1.0 s;
 //!   2 would cap the mean cycle at 0.5 s, since the start counts as an onset and two cycles need
 //!   the third onset by the end of the horizon), and a periodicity term asks the posture at the
@@ -21,8 +24,10 @@
 //!   speed shown to the subjects at the start, and the mean wheel speed over the horizon held to
 //!   it by a penalty (`target_wheel_rate_rad_s`, `wheel_rate_weight`); a 2.0 s horizon (more than
 //!   two measured 0.9 s cycles) and the torque limits from the subject's own measured envelopes
-//!   (`limits = "envelopes"`: the data flow the project exists for). Two completed cycles are
-//!   required; inside 2.0 s that caps the mean cycle at 1.0 s, above the measured 0.9 s.
+//!   (`limits = "envelopes"`: the data flow the project exists for); the chair's gear ratio is the
+//!   one of `[simulate.plant]` (the subject's chair). Two completed cycles are required; inside
+//!   2.0 s that caps the mean cycle at 1.0 s, above the measured 0.9 s. Searched from the
+//!   hand-tuned set.
 //!
 //! Units as in the sections the keys belong to (SI; `slope_deg` in degrees as its name says).
 
@@ -77,7 +82,7 @@ pub fn builtin(name: &str) -> Option<ScenarioConfig> {
         "paper" => (
             "the paper's Fig. 5 conditions: no driving resistance or speed limit, 1.0 s horizon, GA of 30, \
              fixed ±25/±20/±10 N·m limits",
-            "slope_deg = 0.0\nrolling_coeff = 0.0",
+            "slope_deg = 0.0\nrolling_coeff = 0.0\ngear_ratio = 1.0",
             LimitSource::Fixed,
             PAPER,
         ),
@@ -119,7 +124,7 @@ stop_rel_improvement = 0.005
 const MEASURED: &str = r#"
 horizon_s = 2.0
 start_wheel_rate_rad_s = 2.0
-init = ["hand_tuned", "random"]
+init = ["hand_tuned"]
 [objective]
 min_cycles = 2
 target_wheel_rate_rad_s = 2.0

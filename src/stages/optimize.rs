@@ -209,8 +209,11 @@ fn run_scenario(
     );
     out.write_bytes(best_params(ctx, name), toml_text.as_bytes())?;
 
+    // A replay that diverges after the horizon stops there and says so (summary, message); the
+    // stage does not fail.
     let r = replay(&setup, &params, cfg.replay_s)?;
     let m = replay_metrics(&r.trajectory);
+    let diverged = r.divergence.as_ref().map(|d| format!("; the replay diverged at {:.3} s: {}", d.t_s, d.description));
     let mut ts = r.trajectory;
     ts.meta.insert("optimize.subject".into(), ctx.subject.id.clone());
     ts.meta.insert("optimize.scenario".into(), name.to_string());
@@ -252,6 +255,7 @@ fn run_scenario(
         "distance_m": r.effort.distance_m,
         "work_abs_j": r.effort.work_abs_j,
         "energy_per_distance_j_per_m": r.effort.energy_per_distance(),
+        "divergence": r.divergence,
     });
     let summary = json!({
         "subject": ctx.subject.id,
@@ -288,7 +292,8 @@ fn run_scenario(
         m.cycle_time_s,
         if m.stalled { " (stalls)" } else { "" },
         sources.join(", ")
-    ) + &seating.map(|s| format!("; {s}")).unwrap_or_default();
+    ) + &diverged.unwrap_or_default()
+        + &seating.map(|s| format!("; {s}")).unwrap_or_default();
     Ok(json!({"scenario": name, "description": sc.description, "replay": replay_json,
               "best_fitness": top.search.best_f, "message": message}))
 }

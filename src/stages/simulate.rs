@@ -14,6 +14,7 @@
 //! seconds = 5.0            # optional; --seconds wins
 //! output_rate_hz = 100.0   # optional (default 100 Hz; the plant steps at [plant] dt_s)
 //! start_lever_rad = -0.28  # optional start lever angle (both sides), at rest
+//! start_wheel_rate_rad_s = 2.0  # optional wheel rate at the start (default 0)
 //! [plant]                  # optional overrides, keys of PlantParams (src/sim/plant.rs)
 //! gear_ratio = 1.0
 //! [controller]
@@ -42,6 +43,8 @@ struct ParamsFile {
     seconds: Option<f64>,
     output_rate_hz: Option<f64>,
     start_lever_rad: Option<f64>,
+    /// Wheel rate at the start, rad/s (default 0: at rest).
+    start_wheel_rate_rad_s: Option<f64>,
     #[serde(default)]
     plant: toml::Table,
     controller: ControllerSpec,
@@ -94,6 +97,12 @@ pub fn run_simulation(
     if let Some(a) = file.start_lever_rad {
         let q = state.q.clone();
         state = plant.initial_state([a; 2], &q)?;
+    }
+    if let Some(w) = file.start_wheel_rate_rad_s {
+        if !(w.is_finite() && (0.0..=20.0).contains(&w)) {
+            return Err(SettingError::new("start_wheel_rate_rad_s", format!("{w} must be within 0..20 rad/s")).into());
+        }
+        state.wheel_rate = w;
     }
     let secs = seconds.or(file.seconds).unwrap_or(5.0);
     if !(secs > 0.0 && secs <= 3600.0) {

@@ -263,22 +263,29 @@ impl Stage for ReportStage {
             let o = read_json(&inputs.path(optimize::summary(ctx, sc))?)?;
             let r = &o["replay"];
             let g = |k: &str, d: usize| r[k].as_f64().map_or("–".to_string(), |x| format!("{x:.d$}"));
-            scenario_facts.push(format!(
-                "{sc} scenario, replayed {} s: lever {}° to {}° (sweep {}°; paper sign, positive = backward; paper \
+            scenario_facts.push(
+                format!(
+                    "{sc} scenario, replayed {} s: lever {}° to {}° (sweep {}°; paper sign, positive = backward; paper \
                  Fig. 5: {}° to {}°), cycle {} s (paper 0.6 s simulated, 0.9 s measured), {} cycles, push {} %, mean \
                  wheel rate {} rad/s{}",
-                r["seconds"],
-                g("paper_lever_min_deg", 0),
-                g("paper_lever_max_deg", 0),
-                g("lever_sweep_deg", 0),
-                paper::SIM_LEVER_RANGE_DEG[0],
-                paper::SIM_LEVER_RANGE_DEG[1],
-                g("cycle_time_s", 2),
-                r["cycles"],
-                g("push_percent", 1),
-                g("mean_wheel_rate_rad_s", 2),
-                if r["stalled"].as_bool() == Some(true) { ", stalls" } else { "" }
-            ));
+                    r["seconds"],
+                    g("paper_lever_min_deg", 0),
+                    g("paper_lever_max_deg", 0),
+                    g("lever_sweep_deg", 0),
+                    paper::SIM_LEVER_RANGE_DEG[0],
+                    paper::SIM_LEVER_RANGE_DEG[1],
+                    g("cycle_time_s", 2),
+                    r["cycles"],
+                    g("push_percent", 1),
+                    g("mean_wheel_rate_rad_s", 2),
+                    if r["stalled"].as_bool() == Some(true) { ", stalls" } else { "" }
+                ) + &r["divergence"]["t_s"]
+                    .as_f64()
+                    .map(|t| {
+                        format!(", diverged at {t:.2} s ({})", r["divergence"]["description"].as_str().unwrap_or("?"))
+                    })
+                    .unwrap_or_default(),
+            );
         }
         let page = Page {
             title: format!("{id}: {} propulsion report", if lever { "lever" } else { "handrim" }),
