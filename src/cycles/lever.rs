@@ -39,8 +39,8 @@ pub struct LeverRule {
 }
 
 impl Default for LeverRule {
-    /// 0.1 rad/s (≈ 6 °/s; the sample's sweeps peak near 2 rad/s), 10 N (the free lever is pulled
-    /// back with about 5 N; pushes peak above 100 N), 0.1 s for both phases.
+    /// 0.1 rad/s (≈ 6 °/s; the sample's sweeps peak near 2.3 rad/s), 10 N (the hand moves the free
+    /// lever with a few N; pushes peak near 200 N), 0.1 s for both phases.
     fn default() -> Self {
         LeverRule { min_velocity_rad_s: 0.1, min_force_n: 10.0, min_push_s: 0.1, min_recovery_s: 0.1 }
     }

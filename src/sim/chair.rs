@@ -5,8 +5,9 @@
 //! Lab = ISB (X forward, Y up, Z right; origin on the floor). The two lever pivots sit on the
 //! drive-wheel axle at ([`AXLE_HEIGHT_M`] up, x = 0) and beside the shoulders: the levers swing
 //! in the planes z = ±(|shoulder centre z| + [`LEVER_LATERAL_M`]) ([`lever_pivots`]). A lever is
-//! a uniform rod from its pivot to the handle ([`uniform_rod`]), as long as the subject's
-//! axle-to-handle distance. The wheel carries the subject and [`CHAIR_MASS_KG`] of chair up a
+//! a uniform rod of [`LEVER_MASS_KG`] from its pivot to the handle ([`uniform_rod`]), as long as the subject's
+//! axle-to-handle distance; each drives the wheel through a one-way clutch with the gear ratio
+//! [`SAMPLE_GEAR_RATIO`] in the shipped sample. The wheel carries the subject and [`CHAIR_MASS_KG`] of chair up a
 //! [`SLOPE_DEG`] slope against rolling resistance [`ROLLING_COEFF`].
 //!
 //! Seating ([`seat_subject`], the paper's procedure): the seat height puts the glenohumeral
@@ -38,6 +39,20 @@ pub const ROLLING_COEFF: f64 = 0.01;
 pub const SLOPE_DEG: f64 = 6.0;
 /// Gravity magnitude, m/s².
 pub const G: f64 = 9.81;
+/// Lever mass, kg (estimate; the e-arm B02 lever is not specified): a uniform rod
+/// ([`uniform_rod`]).
+pub const LEVER_MASS_KG: f64 = 1.0;
+/// Rotational inertia of the drive wheels about the axle, kg·m² (estimate: two 1.4 kg rims as
+/// hoops of radius 0.3 m).
+pub const WHEEL_INERTIA_KGM2: f64 = 0.25;
+/// Gear ratio G of the shipped sample's chair (wheel rate = G · lever rate while a clutch is
+/// engaged, [`super::plant`]'s convention). The sample's ±16° push in 0.43 s cannot keep a
+/// one-way clutch engaged at 1:1 (a half-cosine push peaks at a lever rate of 2.06 rad/s, so a
+/// 2 rad/s wheel is reached only mid-push); with 1.36 the steady stroke of [`crate::synth`] turns
+/// the wheel with the lever from 10 % to 80 % of each push at a mean wheel rate of 2.00 rad/s (the
+/// synth module docs, "Lever motion and the wheel it drives"). `pipeline synth` writes it to the sample's `[simulate.plant] gear_ratio`; the
+/// simulator's own default stays the paper's 1 ([`super::plant::PlantParams::gear_ratio`]).
+pub const SAMPLE_GEAR_RATIO: f64 = 1.36;
 
 /// A lever as a uniform rod of `mass_kg` (kg) from its pivot to the handle at `length_m` (m):
 /// (centre of mass from the pivot L / 2 in m, inertia about the pivot m L² / 3 in kg·m²).

@@ -159,7 +159,7 @@ impl PlantParams {
         let r = &arm.thorax_rotation;
         let s = &arm.shoulder_r_m;
         let shoulder_z = arm.thorax_position_m[2] + r[2][0] * s[0] + r[2][1] * s[1] + r[2][2] * s[2];
-        let lever_mass = 1.0;
+        let lever_mass = chair::LEVER_MASS_KG;
         let (lever_com_m, lever_inertia_kgm2) = chair::uniform_rod(lever_mass, lever_length_m);
         PlantParams {
             dt_s: 0.001,
@@ -175,7 +175,7 @@ impl PlantParams {
             gear_ratio: 1.0,
             wheel_radius_m: chair::WHEEL_RADIUS_M,
             total_mass_kg: arm.mass_kg + chair::CHAIR_MASS_KG,
-            wheel_inertia_kgm2: 0.25,
+            wheel_inertia_kgm2: chair::WHEEL_INERTIA_KGM2,
             slope_deg: chair::SLOPE_DEG,
             rolling_coeff: chair::ROLLING_COEFF,
             gravity_m_s2: chair::G,

@@ -1,26 +1,35 @@
 //! The sample's hand load: the load the hand applies to the handle over the cycle, from the
-//! power balance of the slope at the target speed (see the module docs of [`super`]).
+//! lever's equation of motion with the clutch torque of the wheel's (see the module docs of
+//! [`super`], "Hand load").
 
-use super::motion::LeverProgram;
+use super::motion::{LeverProgram, Setup};
 use std::f64::consts::PI;
 
-/// The peak tangential handle force of a push, N: the energy of one cycle E = F_res v T shared by
-/// the two levers, delivered by a half-sine force over a half-cosine sweep of `span` rad on a
-/// lever of `lever_len` m: F_pk = 2 E / (π d Δθ).
-pub(super) fn peak_force(f_res: f64, speed_m_s: f64, period_s: f64, lever_len: f64, span: f64) -> f64 {
-    let e = f_res * speed_m_s * period_s;
-    2.0 * e / (PI * lever_len * span)
+/// The hand's torque about the lever pivot, N·m: what the prescribed lever motion needs,
+/// I_L θ̈ − m_L c g sin θ (the lever's inertia and weight) plus, while the clutch is engaged,
+/// the clutch torque at the lever G τ_W (τ_W the torque one clutch passes to the wheel).
+pub(super) fn hand_torque(setup: &Setup, prog: &LeverProgram, t: f64) -> f64 {
+    let p = &setup.plant;
+    let k = prog.kin(t);
+    p.lever_inertia_kgm2 * k.accel - p.lever_mass_kg * p.lever_com_m * p.gravity_m_s2 * k.theta.sin()
+        + p.gear_ratio * k.clutch_torque_wheel
 }
 
 /// The load the hand applies to the handle (lever sensor frame: force N, and moment N·m
-/// about the grip point), without noise.
-pub(super) fn hand_load(prog: &LeverProgram, t: f64, f_peak: f64) -> ([f64; 3], [f64; 3]) {
+/// about the grip point), without noise. The tangential force (+y) and the moment about the
+/// pivot axis (+z) together give [`hand_torque`]: d F_t + M_z.
+pub(super) fn hand_load(setup: &Setup, prog: &LeverProgram, t: f64) -> ([f64; 3], [f64; 3]) {
     let ph = prog.phase(t);
-    let sn = (PI * ph.u).sin();
+    let k = prog.kin(t);
+    let tau = hand_torque(setup, prog, t);
+    // The wrist's share while the hand drives: moments about the grip point.
+    let sx = if k.engaged { (PI * k.x).sin() } else { 0.0 };
+    let (mx, mz) = (0.2 * sx, 0.5 * sx);
+    let ft = (tau - mz) / setup.lever_len;
     if ph.push {
-        let ft = f_peak * sn;
-        ([-(0.15 * ft + 3.0), ft, 0.05 * f_peak * (2.0 * PI * ph.u).sin()], [0.2 * sn, 0.0, 0.5 * sn])
+        let drive = ft.max(0.0);
+        ([-(0.15 * drive + 3.0), ft, 0.05 * drive * (2.0 * PI * ph.u).sin()], [mx, 0.0, mz])
     } else {
-        ([-3.0, -5.0 * sn, 0.0], [0.0; 3])
+        ([-3.0, ft, 0.0], [0.0; 3])
     }
 }

@@ -31,29 +31,75 @@
 //!   L_forearm + L_hand above it: the elbow is 90° within the few-cm difference.) The thorax
 //!   (IJ) follows from the model's shoulder offsets; it does not move.
 //!
-//! # Lever motion
+//! # Lever motion and the wheel it drives
 //!
-//! Cycles of 0.9 s (2 % SD) with the push taking 47.4 % (1 % SD, absolute) of each cycle;
-//! half-cosine sweeps from [`LEVER_MIN_DEG`] = −16° (push onset) to [`LEVER_MAX_DEG`] = +16°
-//! (recovery onset) and back (the interim generator's −15°..+35° is out of reach of the
-//! arm with the thorax fixed, and a wider sweep drives the wrist deviation, which follows
-//! the lever with the hand fixed to it, past its −25°..35° limits). Push onset = lever at its rearmost.
+//! Cycles of 0.9 s (2 % SD) with the push taking 47.4 % (1 % SD, absolute) of each cycle
+//! ([`NOMINAL_PERIOD_S`], [`NOMINAL_PUSH_FRACTION`]); the push sweeps from [`LEVER_MIN_DEG`] =
+//! −16° (push onset, the lever at its rearmost) to [`LEVER_MAX_DEG`] = +16° (recovery onset) and
+//! the recovery back by a half cosine. The sweep stays ±16°: the interim generator's
+//! −15°..+35° is out of reach of the arm with the thorax fixed, and a wider sweep drives the
+//! wrist deviation, which follows the lever with the hand fixed to it, past its −25°..35°
+//! limits. What makes the stroke fit the chair is the gear ratio.
+//!
+//! **Why not 1:1.** Each lever drives the wheel through a one-way clutch (the simulator's,
+//! [`crate::sim::clutch`]): ω_W − G θ̇ ≥ 0 always, with equality while it is engaged; the two
+//! levers move together. A ±16° half-cosine push in 0.427 s peaks at θ̇ = 2.06 rad/s, so at
+//! G = 1 a wheel at 2 rad/s is reached only around mid-push. And on a 6° slope the free wheel
+//! does not hold its speed: it coasts down at α = F_res r / M_eq ≈ 3.6 rad/s²
+//! (M_eq = m r² + I_W, [`crate::sim::chair::WHEEL_INERTIA_KGM2`]), losing ≈ 2.2 rad/s in the
+//! ≈ 0.6 s per cycle that no lever drives it. A consistent stroke therefore has the wheel speed
+//! rise while the clutch is engaged and fall while it is free, about a mean of 2 rad/s.
+//!
+//! **The stroke.** The sample's chair has G = [`SAMPLE_GEAR_RATIO`](crate::sim::chair::SAMPLE_GEAR_RATIO) = 1.36 (written to the
+//! generated pipeline.toml's `[simulate.plant] gear_ratio` and to the truth). With u the push
+//! phase (0 at the push onset, 1 at the recovery onset) each push has three parts:
+//!
+//! 1. u = 0 .. [`ENGAGE_FROM_U`] = 0.10, free: the lever speeds up from rest (a cubic in t,
+//!    starting with the recovery's final acceleration) and meets the coasting wheel at
+//!    u = 0.10 with the wheel's rate and deceleration (G θ̇ = ω_lo, G θ̈ = −α), so the clutch
+//!    engages without impact and at zero torque.
+//! 2. u = 0.10 .. [`ENGAGE_TO_U`] = 0.80, engaged: the lever turns with the wheel,
+//!    θ̇ = ω_W / G, and the wheel's acceleration is ω̇_W = −α + κ sin πx + λ sin 2πx
+//!    (x = 0..1 over the stretch), i.e. the clutches pass the torque
+//!    τ_W = M_eq (κ sin πx + λ sin 2πx) / 2 each (zero at both ends).
+//! 3. u = 0.80 .. 1, free: the lever slows to rest faster than the wheel coasts (a cubic from
+//!    G θ̈ = −α to the recovery's initial acceleration), so the clutch lets go at u = 0.80.
+//!
+//! The lever angle is C² throughout (closed forms in each part). The steady stroke (the
+//! nominal cycle repeated, λ = 0) has κ = π α T / (2 T_e) (the engaged stretch T_e makes up the
+//! coasting of the whole period T) and the wheel rate at engagement ω_lo from the ±16° sweep;
+//! with G = 1.36 it is ω_lo ≈ 0.92 rad/s, the wheel peaks at ≈ 3.08 rad/s at release and its
+//! mean over the cycle is 2.00 rad/s, the target [`WHEEL_SPEED_RAD_S`]. Each drawn cycle keeps
+//! the steady engagement: its κ makes the release rate what the coasting until the next
+//! engagement (at u = 0.10 of the next cycle's push) takes back down to ω_lo, and its λ makes
+//! the push sweep exactly 32°. The cycles' scatter moves each cycle's mean wheel rate by a few
+//! per cent (the shipped sample: 1.99-2.01 rad/s per subject over the trial). The truth has
+//! the wheel rate (`wheel_rate`), the engagement and release times (events `clutch_engage`,
+//! `clutch_release`) and per cycle the rates, energies and engaged push phase.
 //!
 //! # Hand load (power balance)
 //!
-//! Resistance of a 6° slope at the target wheel speed ω = 2 rad/s:
-//! F_res = (m_user + m_chair) g (sin 6° + C_rr cos 6°), with m_chair = [`CHAIR_MASS_KG`](crate::sim::chair::CHAIR_MASS_KG) = 15 kg,
-//! C_rr = [`ROLLING_COEFF`](crate::sim::chair::ROLLING_COEFF) = 0.01, g = 9.81; wheel-ground speed v = ω r (r = 0.3 m); energy per
-//! cycle E = F_res v T (T the cycle's period). The two levers share it: each push delivers
-//! E / 2. The tangential handle force (lever sensor +y) during the push is a half-sine
-//! F_t = F_pk sin(π u), u = push phase 0..1, and the handle speed is d θ̇ with the half-cosine
-//! sweep θ̇ = (Δθ / 2)(π / T_push) sin(π u), so the work per push is F_pk d Δθ π / 4 and
-//! **F_pk = 2 E / (π d Δθ)** (Δθ = 32° in rad). Besides: a radial force
-//! F_x = −(0.15 F_t + 3 N) (the hand presses towards the pivot; 3 N of arm weight), a small
-//! lateral F_z = 0.05 F_pk sin(2π u), and hand moments about the grip point
-//! (0.2 sin(π u), 0, 0.5 sin(π u)) N·m in the lever frame. Recovery: F_t = −5 sin(π u) N
-//! (the hand pulls the free lever back), F_x = −3 N, no moments. The left lever carries the
-//! mirror image of the right's load.
+//! The hand moves the lever along the prescribed angle, so the tangential handle force (lever
+//! sensor +y) F_t and the hand's moment about the pivot axis M_z (lever frame +z) follow from the
+//! lever's equation of motion (the simulator's lever, [`crate::sim::plant`]: uniform rod of
+//! [`LEVER_MASS_KG`](crate::sim::chair::LEVER_MASS_KG), inertia I_L, centre of mass c):
+//! **d F_t + M_z = I_L θ̈ − m_L c g sin θ + G τ_W**, with τ_W = 0 while the clutch is free. So
+//! the hand does work on the wheel only while the clutch is engaged; while free it only
+//! accelerates and holds the lever (a few N: ramp-up and ramp-down of the push, and in the
+//! recovery, where it pulls the free lever back and brakes it at the rearmost angle).
+//! Energy: per cycle the two clutches deliver ∫ 2 τ_W ω_W dt = ΔKE_wheel + F_res r ∫ ω_W dt,
+//! F_res = (m_user + m_chair) g (sin 6° + C_rr cos 6°) (m_chair = [`CHAIR_MASS_KG`](crate::sim::chair::CHAIR_MASS_KG) = 15 kg,
+//! C_rr = [`ROLLING_COEFF`](crate::sim::chair::ROLLING_COEFF) = 0.01, g = 9.81, r = 0.3 m); over a steady cycle ΔKE = 0 and
+//! ∫ ω_W dt = 2 rad/s · T, so they deliver **E = F_res r · 2 rad/s · T** (≈ 44 J per 0.9 s for the
+//! group mean; each hand E / 2, plus its lever's small change of kinetic and potential energy).
+//! The drawn cycles scatter about it by a few per cent, the trial total within 1 %. The
+//! engaged force is a single hump peaking near 200 N (196-235 N over the shipped subjects).
+//! Besides: a radial force F_x = −(0.15 max(F_t, 0) + 3 N) in the push (the hand presses
+//! towards the pivot; 3 N of arm weight), −3 N in the recovery; a small lateral
+//! F_z = 0.05 max(F_t, 0) sin(2π u) in the push; hand moments about the grip point
+//! (0.2 sin πx, 0, 0.5 sin πx) N·m in the lever frame while engaged (x as above; the +z part
+//! is the M_z above), none while free. The left lever carries the mirror image of the right's
+//! load.
 //!
 //! # Arm motion: closed-chain inverse kinematics
 //!
@@ -88,10 +134,14 @@
 //! * `propulsion.truth.parquet` (120 Hz, marker clock): `q.<joint>` (rad), `tau.<joint>`
 //!   (N·m, RNEA with the lever's reaction on each hand as an external wrench at the grip
 //!   frame; gravity (0, −9.81, 0)), `lever_angle` (rad), `grip_force_r`/`_l` (N, world, the
-//!   load the hand applies to the handle); events `push_onset`, `recovery_onset`. Values
+//!   load the hand applies to the handle), `wheel_rate` (rad/s); events `push_onset`,
+//!   `clutch_engage`, `clutch_release`, `recovery_onset`. Values
 //!   are quantised to 2⁻²⁴ rad and 2⁻¹⁶ N·m / N so that Zstd keeps raw/ small.
-//! * `propulsion.truth.json`: cycles (push onset, recovery onset, period, push fraction),
-//!   their means, the load model numbers, IK residuals; `static.truth.json`: the static
+//! * `propulsion.truth.json`: cycles (push onset, recovery onset, period, push fraction, the
+//!   clutch's engaged interval and push phases, the wheel rates at engagement and release and
+//!   the cycle's mean, the clutch energy, the hand's work while engaged, the resistance energy
+//!   over the cycle and at 2 rad/s), their means, the chair (gear ratio, coasting deceleration,
+//!   wheel and lever inertias), the load model numbers, IK residuals; `static.truth.json`: the static
 //!   posture and the generating model's segment lengths and geometry.
 
 mod load;
@@ -133,6 +183,12 @@ pub enum SynthError {
     Missing(String),
     #[error("closed-chain IK: singular normal equations")]
     Singular,
+    /// A drawn cycle cannot be shaped for the chair (clutch torque would turn negative).
+    #[error(
+        "lever stroke of the cycle at {t0:.3} s: kappa {kappa:.3} rad/s², lambda {lambda:.3} rad/s², \
+         wheel rate at engagement {w_lo:.3} rad/s (need kappa > 0, |lambda| <= kappa / 2, rate > 0)"
+    )]
+    Stroke { t0: f64, kappa: f64, lambda: f64, w_lo: f64 },
 }
 
 pub(crate) type V3 = Vector3<f64>;
@@ -184,8 +240,16 @@ pub const LEVER_MOMENT_OFFSET_NM: [f64; 3] = [0.05, -0.03, 0.02];
 pub const SYNC_OFFSET_S: f64 = 0.25;
 /// Sync pulse rises at this lever-sensor time (s).
 pub const SYNC_FORCE_TIME_S: f64 = 1.0;
-/// Target wheel speed, rad/s.
+/// Target wheel speed (the mean over the cycle of the steady stroke), rad/s.
 pub const WHEEL_SPEED_RAD_S: f64 = 2.0;
+/// Nominal cycle period (s) and push fraction; each cycle draws 2 % (relative) and 1 point
+/// (absolute) of normal scatter about them.
+pub const NOMINAL_PERIOD_S: f64 = 0.9;
+pub const NOMINAL_PUSH_FRACTION: f64 = 0.474;
+/// The clutches are engaged from this push phase u (push onset u = 0, recovery onset u = 1)
+/// to [`ENGAGE_TO_U`]: the lever turns with the wheel (G θ̇ = ω_W) in between.
+pub const ENGAGE_FROM_U: f64 = 0.10;
+pub const ENGAGE_TO_U: f64 = 0.80;
 /// Lever angle at push onset / recovery onset, degrees.
 pub const LEVER_MIN_DEG: f64 = -16.0;
 pub const LEVER_MAX_DEG: f64 = 16.0;
@@ -251,7 +315,7 @@ pub fn write_sample(root: &Path, opts: &SampleOptions) -> Result<(), SynthError>
         let dir = root.join("raw").join(&sub.id);
         std::fs::create_dir_all(&dir).map_err(|source| SynthError::Io { path: dir.clone(), source })?;
         let setup = build_setup(&sub)?;
-        let prog = LeverProgram::new(&mut rng, opts.duration_s);
+        let prog = LeverProgram::new(&mut rng, opts.duration_s, setup.drive)?;
         write_subject(&mut rng, &dir, &sub, &setup, &prog, opts, step)?;
         toml.push_str(&format!(
             "\n[[subject]]\nid = \"{id}\"\nsex = \"male\"\nage_y = {a}\nheight_m = {h}\nmass_kg = {m}\nhandle_distance_m = {d}\n\n\

@@ -2,12 +2,12 @@
 //! lever-sensor CSV, the ground truth (Parquet + JSON) and the sample's pipeline.toml text (see
 //! the module docs of [`super`]).
 
-use super::load::{hand_load, peak_force};
+use super::load::{hand_load, hand_torque};
 use super::motion::{LeverProgram, Setup, arm, lever_axes, mirror, solve_motion};
 use super::{
-    LEVER_FORCE_OFFSET_N, LEVER_MAX_DEG, LEVER_MIN_DEG, LEVER_MOMENT_OFFSET_NM, SENSOR_BELOW_HANDLE_M,
-    STATIC_ELEVATION_DEG, SYNC_FORCE_TIME_S, SYNC_OFFSET_S, SampleOptions, SynthError, SynthSubject, V3,
-    WHEEL_SPEED_RAD_S, marker_names,
+    ENGAGE_FROM_U, ENGAGE_TO_U, LEVER_FORCE_OFFSET_N, LEVER_MAX_DEG, LEVER_MIN_DEG, LEVER_MOMENT_OFFSET_NM,
+    SENSOR_BELOW_HANDLE_M, STATIC_ELEVATION_DEG, SYNC_FORCE_TIME_S, SYNC_OFFSET_S, SampleOptions, SynthError,
+    SynthSubject, V3, WHEEL_SPEED_RAD_S, marker_names,
 };
 use crate::anthro::arm_urdf;
 use crate::dynamics::{self, Data, ExternalWrench};
@@ -15,7 +15,7 @@ use crate::model::Model;
 use crate::readers::c3d::{C3dEvent, C3dWriteSpec, write_c3d};
 use crate::readers::lever_force::{LeverForce, write_csv};
 use crate::series::{Channel, ChannelKind, Event, TimeSeries};
-use crate::sim::chair::{AXLE_HEIGHT_M, CHAIR_MASS_KG, ROLLING_COEFF, SLOPE_DEG, WHEEL_RADIUS_M};
+use crate::sim::chair::{AXLE_HEIGHT_M, CHAIR_MASS_KG, ROLLING_COEFF, SAMPLE_GEAR_RATIO, SLOPE_DEG, WHEEL_RADIUS_M};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -163,7 +163,7 @@ pub(super) fn toml_header(seed: u64) -> String {
          [simulate.plant]\n\
          # pipeline simulate: the chair (src/sim/plant.rs has every key, its unit and source).\n\
          dt_s = 0.001                 # integration step (the paper's 0.05 s is its output interval)\n\
-         gear_ratio = 1.0             # wheel rate / lever rate with a clutch engaged (paper constraint (2))\n\
+         gear_ratio = {:?}            # wheel rate / lever rate with a clutch engaged: the sample's chair (src/sim/chair.rs)\n\
          slope_deg = 6.0              # the paper's simulator resistance\n\
          rolling_coeff = 0.01\n\
          wheel_radius_m = 0.3\n",
@@ -172,7 +172,8 @@ pub(super) fn toml_header(seed: u64) -> String {
         LEVER_FORCE_OFFSET_N[2],
         LEVER_MOMENT_OFFSET_NM[0],
         LEVER_MOMENT_OFFSET_NM[1],
-        LEVER_MOMENT_OFFSET_NM[2]
+        LEVER_MOMENT_OFFSET_NM[2],
+        SAMPLE_GEAR_RATIO
     )
 }
 
@@ -223,7 +224,7 @@ pub(super) fn write_subject(
         "chair": {"lever_pivot_r_m": [setup.pivot_r.x, setup.pivot_r.y, setup.pivot_r.z],
                   "lever_pivot_l_m": [setup.pivot_r.x, setup.pivot_r.y, -setup.pivot_r.z],
                   "lever_length_m": setup.lever_len, "axle_height_m": AXLE_HEIGHT_M,
-                  "wheel_radius_m": WHEEL_RADIUS_M},
+                  "wheel_radius_m": WHEEL_RADIUS_M, "gear_ratio": setup.plant.gear_ratio},
     });
     let path = dir.join("static.truth.json");
     write_file(&path, format!("{:#}\n", static_truth).as_bytes())?;
@@ -233,16 +234,14 @@ pub(super) fn write_subject(
     let n_ik = (n - 1) * step + 1;
     let motion = solve_motion(setup, prog, opts, n_ik)?;
     let h = 1.0 / opts.ik_rate_hz;
-    let d = setup.lever_len;
-    let span = prog.max - prog.min;
     let v = WHEEL_SPEED_RAD_S * WHEEL_RADIUS_M;
-    let f_peak_of = |t: f64| peak_force(setup.f_res, v, prog.phase(t).period, d, span);
     let arms = [arm(model, "_r", 1.0)?, arm(model, "_l", -1.0)?];
     let nq = model.nq();
     let mut clean = Vec::with_capacity(n);
     let mut q_out = vec![Vec::with_capacity(n); nq];
     let mut tau_out = vec![Vec::with_capacity(n); nq];
     let mut lever = Vec::with_capacity(n);
+    let mut wheel = Vec::with_capacity(n);
     let mut grip_f = [Vec::with_capacity(n), Vec::with_capacity(n)];
     for i in 0..n {
         let t = i as f64 / rate;
@@ -253,7 +252,7 @@ pub(super) fn write_subject(
         let theta = prog.angle(t);
         let (lx, ly) = lever_axes(theta);
         let lz = V3::new(0.0, 0.0, -1.0);
-        let (f, m) = hand_load(prog, t, f_peak_of(t));
+        let (f, m) = hand_load(setup, prog, t);
         let fw = lx * f[0] + ly * f[1] + lz * f[2];
         let mw = lx * m[0] + ly * m[1] + lz * m[2];
         let mut wrenches = Vec::with_capacity(2);
@@ -269,6 +268,7 @@ pub(super) fn write_subject(
             tau_out[j].push(quant(tau[j], 16));
         }
         lever.push(quant(theta, 24));
+        wheel.push(quant(prog.kin(t).wheel_rate, 24));
         let mut frame = body_markers(model, &mut data, q0, &idx)?;
         frame.push(rlever(setup, theta));
         clean.push(frame);
@@ -292,7 +292,7 @@ pub(super) fn write_subject(
     for i in 0..nf {
         let tf = i as f64 / opts.force_rate_hz;
         let tm = tf + SYNC_OFFSET_S;
-        let (f, m) = hand_load(prog, tm, f_peak_of(tm));
+        let (f, m) = hand_load(setup, prog, tm);
         // Moment about the sensor origin: the grip force acts SENSOR_BELOW_HANDLE_M along +x.
         let r = V3::new(SENSOR_BELOW_HANDLE_M, 0.0, 0.0);
         let ms = V3::from(m) + r.cross(&V3::from(f));
@@ -332,18 +332,45 @@ pub(super) fn write_subject(
     let [gr, gl] = grip_f;
     ts.push(Channel::point("grip_force_r", ChannelKind::Force, "N", "N", gr));
     ts.push(Channel::point("grip_force_l", ChannelKind::Force, "N", "N", gl));
+    ts.push(Channel::scalar("wheel_rate", ChannelKind::AngularVelocity, "rad/s", "rad/s", wheel));
     let end = n.saturating_sub(1) as f64 / rate;
+    // Midpoint-rule integral of `f` over [a, b].
+    let integral = |a: f64, b: f64, f: &dyn Fn(f64) -> f64| {
+        let m = 4000;
+        let dt = (b - a) / m as f64;
+        (0..m).map(|k| f(a + (k as f64 + 0.5) * dt)).sum::<f64>() * dt
+    };
+    let r = WHEEL_RADIUS_M;
     let mut cycles = Vec::new();
-    for &(t0, p, f) in &prog.cycles {
+    for c in &prog.cycles {
+        let (t0, p, f) = (c.t0, c.period, c.push_frac);
         let tr = t0 + f * p;
-        if (0.0..=end).contains(&t0) {
-            ts.events.push(Event { name: "push_onset".into(), time_s: t0 });
-        }
-        if (0.0..=end).contains(&tr) {
-            ts.events.push(Event { name: "recovery_onset".into(), time_s: tr });
+        let (ta, tb) = prog.engagement(c);
+        for (name, time_s) in
+            [("push_onset", t0), ("clutch_engage", ta), ("clutch_release", tb), ("recovery_onset", tr)]
+        {
+            if (0.0..=end).contains(&time_s) {
+                ts.events.push(Event { name: name.into(), time_s });
+            }
         }
         if t0 >= 0.0 && t0 + p <= end {
-            cycles.push(json!({"push_onset_s": t0, "recovery_onset_s": tr, "period_s": p, "push_fraction": f}));
+            let wheel_angle = integral(t0, t0 + p, &|t| prog.kin(t).wheel_rate);
+            let clutch = integral(ta, tb, &|t| {
+                let k = prog.kin(t);
+                2.0 * k.clutch_torque_wheel * k.wheel_rate
+            });
+            let hand = integral(ta, tb, &|t| hand_torque(setup, prog, t) * prog.kin(t).rate);
+            cycles.push(json!({
+                "push_onset_s": t0, "recovery_onset_s": tr, "period_s": p, "push_fraction": f,
+                "clutch_engaged_s": [ta, tb],
+                "clutch_engaged_push_phase": [(ta - t0) / (f * p), (tb - t0) / (f * p)],
+                "wheel_rate_at_engagement_rad_s": c.w_lo, "wheel_rate_at_release_rad_s": c.w_hi,
+                "mean_wheel_rate_rad_s": wheel_angle / p,
+                "clutch_energy_j": clutch,
+                "hand_work_engaged_j": hand,
+                "resistance_energy_j": setup.f_res * r * wheel_angle,
+                "resistance_energy_at_target_j": setup.f_res * v * p,
+            }));
         }
     }
     ts.events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
@@ -363,20 +390,8 @@ pub(super) fn write_subject(
             json!({"joint": name, "min": lo.to_degrees(), "max": hi.to_degrees()})
         })
         .collect();
-    // Work per push from the load model (numerical check of the power balance).
-    let mut works = Vec::new();
-    for &(t0, p, f) in prog.cycles.iter().filter(|c| c.0 >= 0.0 && c.0 + c.1 <= end) {
-        let m = 2000;
-        let dt = f * p / m as f64;
-        let w: f64 = (0..m)
-            .map(|k| {
-                let t = t0 + (k as f64 + 0.5) * dt;
-                let th_d = (prog.angle(t + 1e-6) - prog.angle(t - 1e-6)) / 2e-6;
-                hand_load(prog, t, f_peak_of(t)).0[1] * d * th_d * dt
-            })
-            .sum();
-        works.push(w);
-    }
+    let peak_ft = (0..n).map(|i| hand_load(setup, prog, i as f64 / rate).0[1]).fold(f64::NEG_INFINITY, f64::max);
+    let plant = &setup.plant;
     let truth = json!({
         "generator": format!("propel synth seed {}", opts.seed),
         "subject": sub.id,
@@ -384,12 +399,19 @@ pub(super) fn write_subject(
         "cycles": cycles,
         "mean_period_s": mean("period_s"),
         "mean_push_percent": 100.0 * mean("push_fraction"),
+        "mean_wheel_rate_rad_s": mean("mean_wheel_rate_rad_s"),
         "lever_min_deg": LEVER_MIN_DEG, "lever_max_deg": LEVER_MAX_DEG,
+        "clutch": {"gear_ratio": plant.gear_ratio, "engaged_push_phase": [ENGAGE_FROM_U, ENGAGE_TO_U],
+                   "wheel_rate_at_engagement_rad_s": prog.w_lo,
+                   "coasting_deceleration_rad_s2": prog.drive.alpha,
+                   "wheel_inertia_kgm2": prog.drive.m_eq,
+                   "lever_mass_kg": plant.lever_mass_kg, "lever_com_m": plant.lever_com_m,
+                   "lever_inertia_kgm2": plant.lever_inertia_kgm2},
         "load": {"chair_mass_kg": CHAIR_MASS_KG, "total_mass_kg": sub.mass_kg + CHAIR_MASS_KG,
                  "slope_deg": SLOPE_DEG, "rolling_coefficient": ROLLING_COEFF, "wheel_radius_m": WHEEL_RADIUS_M,
                  "wheel_speed_rad_s": WHEEL_SPEED_RAD_S, "resistance_n": setup.f_res,
                  "power_w": setup.f_res * v,
-                 "work_per_push_j": works, "peak_tangential_force_first_cycle_n": f_peak_of(0.0)},
+                 "peak_tangential_force_n": peak_ft},
         "ik": {"rate_hz": opts.ik_rate_hz, "max_grip_residual_m": motion.max_residual_m,
                "min_shoulder_elv_rad": motion.min_shoulder_elv,
                "iterations_per_solve": motion.iterations as f64 / (2.0 * motion.q.len() as f64),
