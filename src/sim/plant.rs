@@ -85,6 +85,17 @@
 //! 0.125 rad at the shoulder's 25 N·m. A stiffness of 0 turns the limits off (as before them);
 //! a rotational grip stiffness of 0 turns the rotational grip off (position-only, as before).
 
+//! *Why the GA's replays diverged (issue 15).* Without the rotational grip and the limits, the
+//! replays of seeds 2 and 3 (sample S01, the paper's conditions) ended in NaN at 1.377 s and
+//! 2.067 s. Their last valid states (the grip bound of [`super::run`] trips 8-16 ms earlier,
+//! at 1.369 s and 2.051 s) show joints wound through several revolutions (shoulder plane 37-42 rad
+//! and wrist deviation up to 24 rad past their limits), shoulder elevation through 0 (−6.9 rad,
+//! −0.5 rad: the singular posture crossed), joint rates of 400-6800 rad/s, the hand 0.2-0.3 m
+//! off the handle and the chair at 14-17 rad/s on level ground: the hand turned freely about
+//! the grip point, the arm followed through the shoulder singularity and the explicit step
+//! blew up. With both the rotational grip and the limits on, the GA's own best motions of both
+//! seeds replay 3 s without a divergence; either one alone does not stop it.
+//!
 //! # Clutch, ratchet, wheel
 //!
 //! Per lever a one-way clutch with gear ratio G: engaged when the lever would otherwise turn

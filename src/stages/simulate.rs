@@ -13,7 +13,8 @@
 //! ```toml
 //! seconds = 5.0            # optional; --seconds wins
 //! output_rate_hz = 100.0   # optional (default 100 Hz; the plant steps at [plant] dt_s)
-//! start_lever_rad = -0.28  # optional start lever angle (both sides), at rest
+//! start_lever_rad = -0.28  # optional start lever angle (both sides), at rest; the posture is
+//!                          # the IK from the hand-tuned start's (as the optimize stage's replay)
 //! [plant]                  # optional overrides, keys of PlantParams (src/sim/plant.rs)
 //! gear_ratio = 1.0
 //! [controller]
@@ -32,7 +33,7 @@ use crate::settings::SettingError;
 use crate::sim::SimError;
 use crate::sim::controller::{Controller, ControllerParams};
 use crate::sim::plant::Plant;
-use crate::sim::run::{hand_tuned, posture_guess, simulate};
+use crate::sim::run::{hand_tuned, simulate};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -85,11 +86,9 @@ pub fn run_simulation(
     let (ctrl_params, mut state) = match file.controller {
         ControllerSpec::Preset { preset } if preset == "hand_tuned" => hand_tuned(&mut plant, &model)?,
         ControllerSpec::Preset { preset } => return Err(SimError::UnknownPreset { preset }.into()),
-        ControllerSpec::Explicit(p) => {
-            let a = file.start_lever_rad.unwrap_or(-0.28);
-            let st = plant.initial_state([a; 2], &posture_guess(&model))?;
-            (*p, st)
-        }
+        // the hand-tuned start posture (lever −0.28 rad), as the optimize stage's set-up has it, so
+        // that a `start_lever_rad` below starts from the posture the optimize replay starts from
+        ControllerSpec::Explicit(p) => (*p, hand_tuned(&mut plant, &model)?.1),
     };
     if let Some(a) = file.start_lever_rad {
         let q = state.q.clone();

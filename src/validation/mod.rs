@@ -120,9 +120,18 @@ pub(crate) mod tests_support {
     use crate::sim::run::{hand_tuned, simulate};
 
     /// The hand-tuned controller on the sample seating (lever length `len` m) for `secs` s, at
-    /// 100 Hz, with the lever length in the metadata as the optimize stage writes it.
+    /// 100 Hz, with the lever length in the metadata as the optimize stage writes it. On the
+    /// position-only grip without passive joint limits (the plant these tests were written on):
+    /// with the default rotational grip and limits the hand-tuned gait quickens (cycle 0.23 s,
+    /// recoveries of 0.07 s, below [`crate::cycles::lever::LeverRule`]'s 0.1 s minimum, so the
+    /// rule merges the pushes).
     pub(crate) fn hand_tuned_motion(height: f64, mass: f64, len: f64, secs: f64) -> TimeSeries {
         let (model, params) = sample_seating(height, mass, len).unwrap();
+        let params = crate::sim::plant::PlantParams {
+            grip_rot_stiffness_nm_per_rad: 0.0,
+            joint_limit_stiffness_nm_per_rad: 0.0,
+            ..params
+        };
         let mut plant = Plant::new(&model, params).unwrap();
         let (cp, mut state) = hand_tuned(&mut plant, &model).unwrap();
         let mut ctrl = Controller::new(&model, cp).unwrap();
