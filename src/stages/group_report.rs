@@ -37,6 +37,19 @@ fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<P
     Ok(stem.with_extension("svg"))
 }
 
+/// Writes a line figure beside `stem` (PNG at `png_scale`) through the outputs; returns the SVG path.
+fn write_line(
+    fig: &crate::report::plot::LineFigure,
+    stem: PathBuf,
+    png_scale: u32,
+    out: &mut Outputs,
+) -> Result<PathBuf, StageError> {
+    for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, png_scale))? {
+        out.write_bytes(target, &bytes)?;
+    }
+    Ok(stem.with_extension("svg"))
+}
+
 /// The files the report reads: the group tables with their CSVs (those that exist; cycle
 /// statistics always) and every subject's cycle statistics that exist.
 struct Sources {
@@ -465,12 +478,8 @@ fn fig5(
     }
     let refs: Vec<(String, &crate::series::TimeSeries)> = paper_motions.iter().map(|(l, t)| (l.clone(), t)).collect();
     if let Some(fig) = paper_scenario_figure(&refs, "Paper scenario: simulated lever angle over time") {
-        let stem = figure(ctx, "fig5_paper");
-        for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, rc.png_scale))? {
-            out.write_bytes(target, &bytes)?;
-        }
         figures.push(Figure {
-            svg: stem.with_extension("svg"),
+            svg: write_line(&fig, figure(ctx, "fig5_paper"), rc.png_scale, out)?,
             caption: format!(
                 "The paper's Fig. 5 reproduced: each subject's best motion of the paper scenario (no driving \
                  resistance, 1.0 s horizon, GA of 30, ±25/±20/±10 N·m) replayed for 3 s, lever angle in the \
@@ -482,16 +491,15 @@ fn fig5(
     }
     // The group's measured mean cycle: the mean over subjects of their mean curves and SDs, on the
     // mean of their cycle times.
-    let group_measured = mean_cycles(&measured);
+    let group_measured = mean_cycles(&measured).map(|mut m| {
+        m.sd_rad.iter_mut().for_each(|v| *v *= rc.band_sd);
+        m
+    });
     if let Some(fig) =
         measured_scenario_figure(&simulated, group_measured.as_ref(), "Measured scenario: one cycle in time")
     {
-        let stem = figure(ctx, "fig5_measured");
-        for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, rc.png_scale))? {
-            out.write_bytes(target, &bytes)?;
-        }
         figures.push(Figure {
-            svg: stem.with_extension("svg"),
+            svg: write_line(&fig, figure(ctx, "fig5_measured"), rc.png_scale, out)?,
             caption: format!(
                 "The measured conditions (6° slope, 2 rad/s target speed, the subjects' own torque envelopes as \
                  limits): each subject's simulated mean cycle in time since push onset (its mean curve over its \
