@@ -36,11 +36,15 @@ fn deg(v: &[f64]) -> Vec<f64> {
     v.iter().map(|&x| paper::paper_lever_deg(x)).collect()
 }
 
+/// Palette index of the paper's reference lines (black is the measured motion, 1.. the subjects or
+/// scenarios).
+const PAPER_COLOUR: usize = 6;
+
 /// A horizontal dashed line at `y_deg` over [x0, x1] (sampled densely so it dashes), labelled.
 fn level(label: String, x0: f64, x1: f64, y_deg: f64) -> Series {
     let n = 200;
     let x: Vec<f64> = (0..=n).map(|i| x0 + (x1 - x0) * i as f64 / n as f64).collect();
-    let mut s = Series::line(label, x, vec![y_deg; n + 1], 0);
+    let mut s = Series::line(label, x, vec![y_deg; n + 1], PAPER_COLOUR);
     s.dashed = true;
     s
 }
