@@ -108,8 +108,11 @@ pub fn write_timeseries(ts: &TimeSeries, path: &Path) -> Result<(), ParquetIoErr
     Ok(())
 }
 
+/// A Parquet file's key-value metadata (key -> value).
+pub type KeyValues = BTreeMap<String, String>;
+
 /// Reads the key-value metadata of a Parquet file.
-pub fn read_metadata(path: &Path) -> Result<BTreeMap<String, String>, ParquetIoError> {
+pub fn read_metadata(path: &Path) -> Result<KeyValues, ParquetIoError> {
     let p = path.display().to_string();
     let file = std::fs::File::open(path).map_err(|source| ParquetIoError::Io { path: p.clone(), source })?;
     let mut reader = ParquetReader::new(file);

@@ -177,6 +177,17 @@ pub struct ReplayMetrics {
     pub stalled: bool,
 }
 
+/// Mean wheel rate of a trajectory (channel `wheel_angle`, rad), rad/s: its change over the
+/// trajectory's span; NaN without two samples.
+pub fn mean_wheel_rate(ts: &TimeSeries) -> f64 {
+    let wheel = ts.scalar("wheel_angle").unwrap_or(&[]);
+    let span_s = wheel.len().saturating_sub(1) as f64 / ts.rate_hz;
+    match (wheel.first(), wheel.last()) {
+        (Some(a), Some(b)) if span_s > 0.0 => (b - a) / span_s,
+        _ => f64::NAN,
+    }
+}
+
 /// [`ReplayMetrics`] of a trajectory of [`crate::sim::run::simulate`] (`lever_angle_r`, `phase`,
 /// `wheel_angle`).
 pub fn replay_metrics(ts: &TimeSeries) -> ReplayMetrics {
@@ -196,11 +207,7 @@ pub fn replay_metrics(ts: &TimeSeries) -> ReplayMetrics {
     let last_switch_s = last_switch as f64 * dt;
     let quiet = if ct.is_finite() { (2.0 * ct).max(1.0) } else { 1.0 };
     let stalled = cycles == 0 || end_s - last_switch_s > quiet;
-    let wheel = ts.scalar("wheel_angle").unwrap_or(&[]);
-    let mean_wheel = match (wheel.first(), wheel.last()) {
-        (Some(a), Some(b)) if end_s > 0.0 => (b - a) / end_s,
-        _ => f64::NAN,
-    };
+    let mean_wheel = mean_wheel_rate(ts);
     ReplayMetrics {
         lever_min_rad: lo,
         lever_max_rad: hi,

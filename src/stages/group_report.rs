@@ -17,6 +17,7 @@
 use super::outputs::{cycles, group, group_report::*, optimize, report, validate};
 use super::{GroupCtx, GroupStage, Inputs, Outputs, Plan, Readiness, StageError};
 use crate::paper;
+use crate::report::lever_time::MeanCycle;
 use crate::report::page::{Figure, Page, TextTable};
 use crate::report::plot::Width;
 use crate::report::range::{Interval, RangeFigure, RangeSeries, Reference, paper_table1_series};
@@ -415,7 +416,7 @@ fn fig5(
     src: &Sources,
     out: &mut Outputs,
 ) -> Result<(Vec<Figure>, Vec<Vec<String>>), StageError> {
-    use crate::report::lever_time::{MeanCycle, measured_scenario_figure, paper_scenario_figure};
+    use crate::report::lever_time::{measured_scenario_figure, paper_scenario_figure};
     let rc = &ctx.cfg.report;
     let mut figures = Vec::new();
     let mut rows = Vec::new();
@@ -514,8 +515,8 @@ fn fig5(
 
 /// The mean over `cycles` (same grid) of their mean and SD curves and cycle times; None without
 /// one that has a finite cycle time.
-fn mean_cycles(cycles: &[crate::report::lever_time::MeanCycle]) -> Option<crate::report::lever_time::MeanCycle> {
-    let ok: Vec<&crate::report::lever_time::MeanCycle> = cycles
+fn mean_cycles(cycles: &[MeanCycle]) -> Option<MeanCycle> {
+    let ok: Vec<&MeanCycle> = cycles
         .iter()
         .filter(|c| c.cycle_time_s.is_finite() && !c.percent.is_empty() && c.percent == cycles[0].percent)
         .collect();
@@ -523,7 +524,7 @@ fn mean_cycles(cycles: &[crate::report::lever_time::MeanCycle]) -> Option<crate:
         return None;
     }
     let n = ok[0].percent.len();
-    let avg = |get: &dyn Fn(&crate::report::lever_time::MeanCycle) -> &Vec<f64>| -> Vec<f64> {
+    let avg = |get: &dyn Fn(&MeanCycle) -> &Vec<f64>| -> Vec<f64> {
         (0..n)
             .map(|i| {
                 let v: Vec<f64> = ok.iter().filter_map(|c| get(c).get(i).copied()).filter(|x| x.is_finite()).collect();
@@ -531,7 +532,7 @@ fn mean_cycles(cycles: &[crate::report::lever_time::MeanCycle]) -> Option<crate:
             })
             .collect()
     };
-    Some(crate::report::lever_time::MeanCycle {
+    Some(MeanCycle {
         percent: ok[0].percent.clone(),
         mean_rad: avg(&|c| &c.mean_rad),
         sd_rad: avg(&|c| &c.sd_rad),

@@ -165,12 +165,7 @@ impl Stage for ValidateStage {
             let hi = ok().map(|p| p.1).fold(f64::NAN, f64::max);
             json!([lo, hi])
         };
-        let wheel = ts.scalar("wheel_angle").unwrap_or(&[]);
-        let span_s = wheel.len().saturating_sub(1) as f64 / ts.rate_hz;
-        let mean_wheel = match (wheel.first(), wheel.last()) {
-            (Some(a), Some(b)) if span_s > 0.0 => (b - a) / span_s,
-            _ => f64::NAN,
-        };
+        let mean_wheel = crate::optim::setup::mean_wheel_rate(&ts);
         let target = scenario.optimize.objective.target_wheel_rate_rad_s;
         let summary = json!({
             "subject": sid,
