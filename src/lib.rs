@@ -25,6 +25,7 @@ pub mod settings;
 pub mod signal;
 pub mod sim;
 pub mod stages;
+pub mod stats;
 pub mod synth;
 pub mod tables;
 pub mod types;

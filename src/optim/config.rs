@@ -34,7 +34,7 @@ impl Init {
 }
 
 /// `init = "random"` or `init = ["hand_tuned", "random"]`.
-fn one_or_many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Init>, D::Error> {
+pub(super) fn one_or_many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Init>, D::Error> {
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum OneOrMany {

@@ -139,7 +139,30 @@ pub struct Evaluation {
     /// Mean wheel rate over the horizon, rad/s.
     #[serde(default)]
     pub mean_wheel_rate_rad_s: f64,
+    /// Highest joint torque relative to its limit over the horizon: max over joints and steps of
+    /// τ/max (τ ≥ 0) or τ/min (τ < 0); 1 = a joint at its limit (NaN without limits).
+    #[serde(default = "nan")]
+    pub peak_torque_ratio: f64,
+    /// The model joint of `peak_torque_ratio` (None without limits).
+    #[serde(default)]
+    pub peak_torque_joint: Option<usize>,
     pub diverged: bool,
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+impl Evaluation {
+    /// The motion meets the objective's requirements: it ran to the horizon, went at least
+    /// `min_distance_m` forward and completed `min_cycles` cycles (no guard added to its fitness).
+    pub fn valid(&self, o: &ObjectiveConfig) -> bool {
+        !self.diverged
+            && self.distance_m >= o.min_distance_m
+            && self.cycles >= o.min_cycles
+            && self.fitness.is_finite()
+            && self.fitness < o.penalty
+    }
 }
 
 /// Everything fixed during one optimisation.
@@ -160,8 +183,11 @@ const MAX_ONSETS: usize = 64;
 /// The fitness path's observer of the simulation loop ([`run_steps`]): the effort integrals, the
 /// push onsets (times and the postures at the last two) and the right lever's range, in fixed
 /// storage (nothing allocated per step, no trajectory).
-struct FitnessObserver {
+struct FitnessObserver<'l> {
     meter: EffortMeter,
+    /// [min, max] torque per model joint (N·m) and the peak ratio so far (joint, ratio).
+    limits: &'l [[f64; 2]],
+    peak: (Option<usize>, f64),
     last_phase: Phase,
     onsets: [f64; MAX_ONSETS],
     n_onsets: usize,
@@ -177,10 +203,12 @@ struct FitnessObserver {
     wheel_last: f64,
 }
 
-impl FitnessObserver {
-    fn new(n: usize, start_phase: Phase) -> Self {
+impl<'l> FitnessObserver<'l> {
+    fn new(n: usize, start_phase: Phase, limits: &'l [[f64; 2]]) -> Self {
         FitnessObserver {
             meter: EffortMeter::new(),
+            limits,
+            peak: (None, f64::NAN),
             last_phase: start_phase,
             onsets: [0.0; MAX_ONSETS],
             n_onsets: 0,
@@ -197,7 +225,7 @@ impl FitnessObserver {
     }
 }
 
-impl StepObserver for FitnessObserver {
+impl StepObserver for FitnessObserver<'_> {
     fn control(&mut self, k: usize, state: &PlantState, tau: &[f64], phase: Phase) {
         // Push time between onsets: the interval since the previous step counts as the phase
         // the controller was in during it.
@@ -225,6 +253,12 @@ impl StepObserver for FitnessObserver {
         self.meter.add(state.t, tau, &state.qd, state.distance);
         self.lever_lo = self.lever_lo.min(state.lever_angle[0]);
         self.lever_hi = self.lever_hi.max(state.lever_angle[0]);
+        for (j, (t, [lo, hi])) in tau.iter().zip(self.limits).enumerate() {
+            let r = if *t >= 0.0 { t / hi } else { t / lo };
+            if r.is_finite() && (self.peak.0.is_none() || r > self.peak.1) {
+                self.peak = (Some(j), r);
+            }
+        }
     }
 }
 
@@ -257,8 +291,11 @@ impl Problem<'_> {
             cycle_time_s: f64::NAN,
             push_fraction: f64::NAN,
             mean_wheel_rate_rad_s: 0.0,
+            peak_torque_ratio: f64::NAN,
+            peak_torque_joint: None,
             diverged: true,
         };
+        let limits = params.limits.clone();
         let (Ok(mut plant), Ok(mut ctrl)) =
             (Plant::new(self.model, self.plant.clone()), Controller::new(self.model, params))
         else {
@@ -268,7 +305,7 @@ impl Problem<'_> {
         let n = self.model.nq();
         let dt = plant.params().dt_s;
         let steps = step_count(self.horizon_s, dt);
-        let mut obs = FitnessObserver::new(n, ctrl.phase());
+        let mut obs = FitnessObserver::new(n, ctrl.phase(), &limits);
         if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
             return e;
         }
@@ -283,9 +320,11 @@ impl Problem<'_> {
             push_in_cycles_s,
             wheel_first,
             wheel_last,
+            peak,
             ..
         } = obs;
         e.diverged = false;
+        (e.peak_torque_joint, e.peak_torque_ratio) = peak;
         e.distance_m = meter.distance_m;
         e.work_abs_j = meter.work_abs_j;
         e.work_positive_j = meter.work_positive_j;
@@ -372,6 +411,22 @@ mod tests {
         assert!((e.fitness - r.effort.work_abs_j / r.effort.distance_m).abs() < 1e-9 * e.fitness);
         // The right lever swept past both switch angles of the hand-tuned rule (±0.17 rad).
         assert!(e.lever_min_rad <= -0.17 && e.lever_max_rad >= 0.17, "{e:?}");
+        // The peak torque ratio is the largest τ/limit of the recorded torques at every step.
+        let mut ctrl = Controller::new(&model, problem.base.clone()).unwrap();
+        let mut st = problem.start.clone();
+        let r1 = simulate(&mut plant, &mut ctrl, &mut st, 1.0, 1).unwrap();
+        let mut want = (0, 0.0f64);
+        for (j, name) in model.joint_names().enumerate() {
+            let [lo, hi] = problem.base.limits[j];
+            for t in r1.trajectory.scalar(&format!("tau.{name}")).unwrap() {
+                let ratio = if *t >= 0.0 { t / hi } else { t / lo };
+                if ratio > want.1 {
+                    want = (j, ratio);
+                }
+            }
+        }
+        assert_eq!(e.peak_torque_joint, Some(want.0), "{e:?}");
+        assert!((e.peak_torque_ratio - want.1).abs() < 1e-12 && want.1 > 0.05 && want.1 <= 1.0 + 1e-12, "{e:?}");
     }
 
     /// The fitness path and the recording simulation run the same loop: for the hand-tuned set and

@@ -5,6 +5,7 @@
 
 pub mod config;
 pub mod export;
+pub mod heatmap;
 pub mod lever_time;
 pub mod page;
 pub mod playback;

@@ -51,7 +51,19 @@ impl Width {
     }
 }
 
-/// One line, optionally with a band (e.g. mean ± SD) and markers.
+/// Marker drawn at a series' samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Marker {
+    /// Filled circle.
+    #[default]
+    Circle,
+    /// Hollow square, larger than the circles (e.g. the current setting).
+    Square,
+    /// Filled triangle, larger (e.g. the recommended setting).
+    Triangle,
+}
+
+/// One line, optionally with a band (e.g. mean ± SD), error bars and markers.
 #[derive(Debug, Clone)]
 pub struct Series {
     pub label: String,
@@ -65,11 +77,41 @@ pub struct Series {
     pub colour: usize,
     /// Dashed line.
     pub dashed: bool,
+    /// Half-lengths of vertical error bars at `x` (same length; e.g. one SD), drawn with caps.
+    pub error: Option<Vec<f64>>,
+    /// Marker of the points.
+    pub marker: Marker,
+    /// Draw the line through the points (false: markers only; the legend shows the marker).
+    pub line: bool,
 }
 
 impl Series {
     pub fn line(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>, colour: usize) -> Self {
-        Series { label: label.into(), x, y, band: None, points: false, colour, dashed: false }
+        Series {
+            label: label.into(),
+            x,
+            y,
+            band: None,
+            points: false,
+            colour,
+            dashed: false,
+            error: None,
+            marker: Marker::Circle,
+            line: true,
+        }
+    }
+
+    /// Markers only, no line.
+    pub fn markers(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>, colour: usize, marker: Marker) -> Self {
+        Series { points: true, marker, line: false, ..Series::line(label, x, y, colour) }
+    }
+
+    /// The y extent of the error bars (y ± e), for the axis range.
+    fn error_extent(&self) -> Vec<f64> {
+        match &self.error {
+            Some(e) => self.y.iter().zip(e).flat_map(|(y, e)| [y - e, y + e]).collect(),
+            None => Vec::new(),
+        }
     }
 }
 
@@ -120,7 +162,7 @@ impl LineFigure {
         let xr = range(all_x, false).ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         let all_y = self.series.iter().flat_map(|s| {
             let b = s.band.iter().flat_map(|(lo, hi)| lo.iter().chain(hi.iter()).copied());
-            s.y.iter().copied().chain(b).collect::<Vec<_>>()
+            s.y.iter().copied().chain(b).chain(s.error_extent()).collect::<Vec<_>>()
         });
         let yr = range(all_y, self.log_y).ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         if let Some(d) = stem.parent() {
@@ -208,7 +250,44 @@ impl LineFigure {
             }
             let pts = finite_pairs(&s.x, &s.y);
             let style = c.stroke_width(line_w);
-            let series = if s.dashed {
+            if let Some(e) = &s.error {
+                // Vertical bars with caps of 1.5 % of the x range each side.
+                let cap = (xr.1 - xr.0) * 0.015;
+                let bars: Vec<Vec<(f64, f64)>> =
+                    s.x.iter()
+                        .zip(&s.y)
+                        .zip(e)
+                        .filter(|((x, y), e)| x.is_finite() && y.is_finite() && e.is_finite())
+                        .flat_map(|((x, y), e)| {
+                            let (lo, hi) = (y - e, y + e);
+                            [
+                                vec![(*x, lo), (*x, hi)],
+                                vec![(x - cap, lo), (x + cap, lo)],
+                                vec![(x - cap, hi), (x + cap, hi)],
+                            ]
+                        })
+                        .collect();
+                chart.draw_series(bars.into_iter().map(|b| PathElement::new(b, c.stroke_width(px(1.0).max(1)))))?;
+            }
+            let series = if !s.line {
+                let r = px(4.0) as i32;
+                let sw = px(1.5).max(1);
+                // One arm per marker: each shape is its own element type (data points and legend).
+                macro_rules! markers {
+                    ($shape:expr) => {{
+                        let anno = chart.draw_series(pts.iter().map(|p| EmptyElement::at(*p) + $shape))?;
+                        if !s.label.is_empty() {
+                            anno.label(s.label.clone()).legend(move |(x, y)| EmptyElement::at((x + 7, y)) + $shape);
+                        }
+                    }};
+                }
+                match s.marker {
+                    Marker::Circle => markers!(Circle::new((0, 0), r / 2 + 1, c.filled())),
+                    Marker::Square => markers!(Rectangle::new([(-r, -r), (r, r)], c.stroke_width(sw))),
+                    Marker::Triangle => markers!(TriangleMarker::new((0, 0), r + 1, c.filled())),
+                }
+                continue;
+            } else if s.dashed {
                 // Dashes: every other segment of ~2 % of the x range.
                 let seg = (xr.1 - xr.0) * 0.02;
                 let mut parts: Vec<Vec<(f64, f64)>> = Vec::new();

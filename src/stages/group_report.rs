@@ -14,7 +14,7 @@
 //! config is the `[report]` section and which subject reports exist, so a change of a report
 //! option redraws it and nothing else.
 
-use super::outputs::{cycles, group, group_report::*, optimize, report, validate};
+use super::outputs::{cycles, group, group_report::*, optimize, report, tune, validate};
 use super::{GroupCtx, GroupStage, Inputs, Outputs, Plan, Readiness, StageError};
 use crate::paper;
 use crate::report::lever_time::MeanCycle;
@@ -28,7 +28,7 @@ use std::path::PathBuf;
 pub struct GroupReport;
 
 /// Bump when the group report changes.
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 
 /// Writes a range figure beside `stem` through the outputs; returns the SVG path.
 fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<PathBuf, StageError> {
@@ -59,6 +59,8 @@ struct Sources {
     /// Per subject (that has them): the `paper` scenario's best motion, and the validate stage's
     /// mean curves and summary (the compared scenario).
     fig5: Vec<Fig5Sources>,
+    /// Per subject (that has one): the tune stage's recommendation.json.
+    tune: Vec<(String, PathBuf)>,
 }
 
 struct Fig5Sources {
@@ -102,7 +104,14 @@ fn sources(ctx: &GroupCtx) -> Sources {
             }
         })
         .collect();
-    Sources { tables, stats, fig5 }
+    let tune = ctx
+        .cfg
+        .subjects
+        .iter()
+        .map(|s| (s.id.clone(), tune::recommendation(&ctx.subject(s))))
+        .filter(|(_, p)| p.exists())
+        .collect();
+    Sources { tables, stats, fig5, tune }
 }
 
 /// The subjects whose report page exists (linked from the group page).
@@ -132,6 +141,7 @@ impl GroupStage for GroupReport {
                 [&f.paper_motion, &f.paper_summary, &f.curves, &f.validate_summary].into_iter().flatten().cloned(),
             );
         }
+        inputs.extend(src.tune.iter().map(|(_, p)| p.clone()));
         let n_sources = inputs.len();
         inputs.extend(src.tables.iter().map(|(_, c)| c.clone()).filter(|c| c.exists()));
         let config = json!({"report": ctx.cfg.report, "linked_subjects": linked(ctx), "tables": n_sources});
@@ -376,6 +386,10 @@ fn build(
         });
     }
 
+    if let Some(t) = tune_table(inputs, src)? {
+        tables.push(t);
+    }
+
     let mut files = Vec::new();
     for (_, csv) in &src.tables {
         if let Some(csv) = inputs.optional(csv.clone()) {
@@ -405,6 +419,70 @@ fn build(
         out.write_bytes(self::page(ctx, name), text.as_bytes())?;
     }
     Ok(format!("group report: {n_figs} figures -> {}", dir.display()))
+}
+
+/// The virtual-fitting verdict per subject (from each tune stage's recommendation.json): the
+/// current chair, the verdict, the best setting and its difference to the current chair with the
+/// interval; None when no subject has one.
+fn tune_table(inputs: &Inputs, src: &Sources) -> Result<Option<TextTable>, StageError> {
+    let mut rows = Vec::new();
+    let mut level = f64::NAN;
+    for (id, p) in &src.tune {
+        let Some(p) = inputs.optional(p.clone()) else { continue };
+        let b = std::fs::read(&p).map_err(|e| StageError::io(&p, e))?;
+        let r: serde_json::Value = serde_json::from_slice(&b).map_err(|e| StageError::encode(&p, e))?;
+        let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        let chair = |v: &serde_json::Value| {
+            format!("lever {:.3} m, G {:.2}", f(&v["setting"]["lever_length_m"]), f(&v["setting"]["gear_ratio"]))
+        };
+        let d = &r["difference"]["objective"];
+        level = f(&r["confidence"]);
+        rows.push(vec![
+            id.clone(),
+            format!(
+                "{} ({})",
+                chair(&r["current"]),
+                pm(f(&r["current"]["objective"]["mean"]), f(&r["current"]["objective"]["sd"]), 1)
+            ),
+            r["verdict_text"].as_str().unwrap_or("?").to_string(),
+            if r["best"].is_null() { "–".into() } else { chair(&r["best"]) },
+            if d.is_null() {
+                "–".into()
+            } else {
+                format!(
+                    "{:+.1} [{:+.1}, {:+.1}] ({:.1} %)",
+                    f(&d["diff"]),
+                    f(&d["lo"]),
+                    f(&d["hi"]),
+                    100.0 * f(&r["adjusted_confidence"])
+                )
+            },
+            format!("{} × {}", r["budget"]["replicates"], r["budget"]["evaluations_per_search"]),
+        ]);
+    }
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(TextTable {
+        caption: "Virtual wheelchair fitting per subject (the tune stage)".into(),
+        header: [
+            "subject",
+            "current chair (objective J/m, mean ± SD)",
+            "verdict",
+            "best setting",
+            "best − current, J/m [interval]",
+            "replicates × evaluations",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows,
+        note: format!(
+            "Every setting, the current chair included, re-optimised with the same budget and independent seeds; \
+             Welch's interval of the difference of mean objectives at {:.0} % before the Bonferroni adjustment (in \
+             brackets: the adjusted level). A setting is named only when its interval lies below zero.",
+            100.0 * level
+        ),
+    }))
 }
 
 /// The Fig. 5 reproduction: the `paper` scenario's lever angle over time per subject beside the

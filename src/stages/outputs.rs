@@ -214,6 +214,12 @@ pub mod tune {
     pub fn recommendation(ctx: &StageCtx) -> PathBuf {
         file(ctx, STAGE, "recommendation.json")
     }
+    pub fn runs(ctx: &StageCtx) -> PathBuf {
+        file(ctx, STAGE, "runs.parquet")
+    }
+    pub fn runs_csv(ctx: &StageCtx) -> PathBuf {
+        file(ctx, STAGE, "runs.csv")
+    }
 }
 
 /// `report`: the subject's report folder and its playback file.

@@ -103,7 +103,15 @@ fn rlever(setup: &Setup, theta: f64) -> V3 {
 /// The `[optimize]` and `[tune]` sections of the sample's pipeline.toml (`paper`: the full
 /// budget of the built-in scenarios; else a quick budget for tests, set per scenario).
 pub(super) fn optimize_sections(paper: bool) -> String {
-    let (replay, levers, tune_gens) = if paper { (3.0, "[0.33, 0.38, 0.43]", 20) } else { (1.0, "[0.33, 0.43]", 2) };
+    let (replay, levers, tune_budget) = if paper {
+        (
+            3.0,
+            "[0.33, 0.38, 0.43]",
+            "population = 16              # per search (the paper's GA: 30 x 100)\ngenerations = 12\n",
+        )
+    } else {
+        (1.0, "[0.33, 0.43]", "generations = 2\n")
+    };
     let scenarios = if paper {
         "# The built-in scenarios as they are (src/optim/scenario.rs has their settings).\n".to_string()
     } else {
@@ -133,9 +141,12 @@ pub(super) fn optimize_sections(paper: bool) -> String {
          replay_s = {replay:?}              # the best parameters replayed for validation\n\n\
          {scenarios}\
          [tune]\n\
-         # Virtual wheelchair fitting (src/optim/tune.rs): re-optimise per lever length (m).\n\
+         # Virtual wheelchair fitting (src/optim/tune.rs): every lever length (m) and the subject's own\n\
+         # chair re-optimised `replicates` times with the same budget under the measured scenario; a\n\
+         # setting is recommended only when its interval against the current chair is below zero.\n\
          lever_length_m = {levers}\n\
-         generations = {tune_gens}\n\n\
+         replicates = 3\n\
+         {tune_budget}\n\
          [report]\n\
          # Figures, pages, OpenSim exports and the playback file (src/report/config.rs); changing these\n\
          # reruns only the report.\n\

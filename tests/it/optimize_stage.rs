@@ -1,6 +1,7 @@
 //! The optimize and tune stages on the small generated sample (quick budget: per scenario GA 8 x 3
 //! generations, in the measured scenario CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths +
-//! the subject's own, under the measured scenario), run by the binary with 1 and then 2 worker threads.
+//! the subject's own, 3 replicates of GA 8 x 2 generations each, under the measured scenario), run by the binary
+//! with 1 and then 2 worker threads.
 
 use crate::util::{sample_project, text};
 use std::path::Path;
@@ -29,7 +30,7 @@ fn col(head: &[String], name: &str) -> usize {
 #[test]
 fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     let d = sample_project("optimize");
-    let o = pipeline_threads(&d, 1, &["tune", "--subject", "S01"]);
+    let o = pipeline_threads(&d, 1, &["run", "--subject", "S01", "--stage", "optimize", "--stage", "tune"]);
     assert!(o.status.success(), "{}", text(&o));
     let opt = d.join("derived/S01/optimize/measured");
     let tune = d.join("derived/S01/tune");
@@ -58,7 +59,7 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     let ms: serde_json::Value = serde_json::from_slice(&std::fs::read(opt.join("summary.json")).unwrap()).unwrap();
     assert_eq!(ms["plant"]["slope_deg"], 6.0);
     assert_eq!(ms["objective"]["target_wheel_rate_rad_s"], 2.0);
-    for f in ["settings.parquet", "settings.csv", "settings.md", "convergence.csv", "recommendation.json"] {
+    for f in ["settings.parquet", "settings.csv", "settings.md", "runs.csv", "convergence.csv", "recommendation.json"] {
         assert!(tune.join(f).is_file(), "{f}");
     }
     for sc in ["paper", "measured"] {
@@ -96,24 +97,59 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     let (w1, w2) = (summary["replay"]["work_abs_j"].as_f64().unwrap(), sim["work_abs_j"].as_f64().unwrap());
     assert!((w1 - w2).abs() < 1e-9 * w1.abs().max(1.0), "{w1} vs {w2}");
 
-    // Tune: one row per lever length, exactly one recommended: the valid row of lowest fitness.
-    // The grid's two lengths, then the subject's own chair (not in the grid), re-optimised alike.
+    // Tune: one row per lever length, the grid's two, then the subject's own chair (not in the
+    // grid), each re-optimised with the same budget: 3 replicates x (8 + 2 x (8 - 2)) evaluations.
     let cfg = propel::config::Config::load(&d.join("pipeline.toml")).unwrap();
     let own = cfg.subject("S01").unwrap().handle_distance_m;
     let (h, rows) = csv(&tune.join("settings.csv"));
     assert_eq!(rows.len(), 3);
-    let lengths: Vec<f64> = rows.iter().map(|r| r[col(&h, "lever_length_m")].parse().unwrap()).collect();
+    let num = |r: &Vec<String>, c: &str| -> f64 { r[col(&h, c)].parse().unwrap() };
+    let lengths: Vec<f64> = rows.iter().map(|r| num(r, "lever_length_m")).collect();
     assert_eq!(lengths, vec![0.33, 0.43, own]);
-    let fit: Vec<f64> = rows.iter().map(|r| r[col(&h, "fitness")].parse().unwrap()).collect();
-    let valid: Vec<bool> = rows.iter().map(|r| r[col(&h, "valid")] == "1").collect();
-    let rec: Vec<bool> = rows.iter().map(|r| r[col(&h, "recommended")] == "1").collect();
-    let want = (0..3).filter(|&i| valid[i]).min_by(|&i, &j| fit[i].total_cmp(&fit[j]));
-    assert_eq!(rec.iter().position(|r| *r), want, "{fit:?} {valid:?}");
+    let current: Vec<f64> = rows.iter().map(|r| num(r, "current")).collect();
+    assert_eq!(current, vec![0.0, 0.0, 1.0]);
+    let evals: Vec<f64> = rows.iter().map(|r| num(r, "evaluations")).collect();
+    assert_eq!(evals, vec![3.0 * 20.0; 3], "equal budgets, the current chair's included");
+    // Per setting, the mean and SD of the objective are those of its replicates' results in
+    // runs.csv (one search per replicate here), computed here from the rows.
+    let (rh, runs) = csv(&tune.join("runs.csv"));
+    assert_eq!(runs.len(), 9);
+    for (i, r) in rows.iter().enumerate() {
+        let v: Vec<f64> = runs
+            .iter()
+            .filter(|x| x[col(&rh, "setting")] == i.to_string())
+            .map(|x| x[col(&rh, "objective")].parse().unwrap())
+            .collect();
+        assert_eq!(v.len(), 3);
+        let m = v.iter().sum::<f64>() / 3.0;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 2.0).sqrt();
+        assert!((num(r, "objective_mean") - m).abs() < 1e-9 * m.abs(), "{i}: {v:?}");
+        assert!((num(r, "objective_sd") - sd).abs() < 1e-9 * m.abs(), "{i}: {v:?}");
+        assert!(num(r, "objective_best") == v.iter().copied().fold(f64::INFINITY, f64::min));
+    }
+    let seeds: std::collections::BTreeSet<&str> = runs.iter().map(|x| x[col(&rh, "seed")].as_str()).collect();
+    assert_eq!(seeds.len(), 9, "every search has its own seed");
+    // The verdict: a named setting only with an interval below zero; else no row is recommended.
     let recj: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tune.join("recommendation.json")).unwrap()).unwrap();
-    assert_eq!(recj["recommended"].as_u64().map(|v| v as usize), want);
-    if want.is_some() {
-        assert_eq!(recj["against_current"]["setting"], 2, "{recj}");
+    let rec: Vec<bool> = rows.iter().map(|r| r[col(&h, "recommended")] == "1").collect();
+    let valid: Vec<bool> = rows.iter().map(|r| r[col(&h, "valid")] == "1").collect();
+    let mean: Vec<f64> = rows.iter().map(|r| num(r, "objective_mean")).collect();
+    let best = (0..3).filter(|&i| valid[i]).min_by(|&i, &j| mean[i].total_cmp(&mean[j]));
+    assert_eq!(recj["budget"]["total_evaluations"], 180, "{recj}");
+    match recj["verdict"]["verdict"].as_str().unwrap() {
+        "better" => {
+            let b = best.unwrap();
+            assert_eq!(rec.iter().position(|r| *r), Some(b));
+            assert!(b != 2 && num(&rows[b], "objective_diff_hi") < 0.0, "{recj}");
+        }
+        "no_better" => {
+            assert!(rec.iter().all(|r| !r), "{recj}");
+            let b = best.unwrap();
+            assert!(b == 2 || num(&rows[b], "objective_diff_hi") >= 0.0, "{recj}");
+            assert_eq!(recj["verdict_text"], "no setting is better than the current chair at this budget");
+        }
+        v => assert!(v == "none_valid" || v == "current_invalid", "{recj}"),
     }
 
     // Same seed, 2 threads, everything recomputed: identical bytes.
@@ -122,7 +158,9 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
         opt.join("convergence.csv"),
         opt.join("best.params.toml"),
         tune.join("settings.csv"),
+        tune.join("runs.csv"),
         tune.join("convergence.csv"),
+        tune.join("recommendation.json"),
     ]
     .into_iter()
     .map(|p| {

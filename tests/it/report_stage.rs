@@ -84,13 +84,50 @@ fn reports_exports_and_playback_of_the_sample() {
         }
     }
 
+    // The tuning figure: the verdict of recommendation.json on the page, the current chair marked,
+    // and one vertical error bar (mean ± SD over replicates, in the line's colour) per valid setting.
+    for s in ["S01", "S02"] {
+        let dir = d.join("reports").join(s);
+        let rec: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join(format!("derived/{s}/tune/recommendation.json"))).unwrap())
+                .unwrap();
+        let html = std::fs::read_to_string(dir.join("index.html")).unwrap();
+        assert!(html.contains(rec["verdict_text"].as_str().unwrap()), "{s}: the page lacks the verdict");
+        let svg = std::fs::read_to_string(dir.join("figures/tuning.svg")).unwrap();
+        assert!(svg.contains("current chair"), "{s}: the current chair is not marked");
+        let t = propel::tables::Table::read_parquet(&d.join(format!("derived/{s}/tune/settings.parquet"))).unwrap();
+        let (valid, sd) = (t.floats("valid").unwrap(), t.floats("objective_sd").unwrap());
+        let want = valid.iter().zip(&sd).filter(|(v, s)| **v == 1.0 && **s > 0.0).count();
+        let bars = svg
+            .split("<polyline")
+            .skip(1)
+            .filter(|p| p.contains("stroke=\"#0072B2\""))
+            .filter_map(|p| p.split("points=\"").nth(1).and_then(|q| q.split('"').next()))
+            .filter(|pts| {
+                let xy: Vec<(f64, f64)> = pts
+                    .split_whitespace()
+                    .filter_map(|c| c.split_once(',').map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap())))
+                    .collect();
+                // A vertical segment (the caps are horizontal); a bar shorter than a pixel is a point.
+                xy.len() == 2 && xy[0].0 == xy[1].0
+            })
+            .count();
+        assert!(bars >= want, "{s}: {bars} error bars for {want} settings with a spread");
+    }
+
     // The group report: Table 1 and the cycle statistics beside the paper's values.
     let g = d.join("reports/group");
     let html = check_page(&g, 8);
     for f in ["table1_shoulder", "table1_distal", "cycle_time", "push_share"] {
         check_figure(&g, f, 3);
     }
-    for needle in ["Shoulder elevation (shoulder_elv)", "-143.0 ± 27.0 ~ 83.0 ± 17.0", "cycle_time_s", "47.4"] {
+    for needle in [
+        "Shoulder elevation (shoulder_elv)",
+        "-143.0 ± 27.0 ~ 83.0 ± 17.0",
+        "cycle_time_s",
+        "47.4",
+        "Virtual wheelchair fitting per subject",
+    ] {
         assert!(html.contains(needle), "group page lacks {needle}");
     }
     assert!(html.contains("href=\"../S01/index.html\"") && html.contains("href=\"../S02/index.html\""));

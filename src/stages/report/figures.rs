@@ -220,60 +220,166 @@ pub(super) fn lever_time(
     })
 }
 
-/// The tuning curve: criterion per lever length (one line per gear ratio / pivot combination),
-/// the recommended setting in the title; returns the figure and the recommendation's text.
+/// The tuning figure: the objective (mean ± SD over replicates) over the grid's varying
+/// dimensions: a curve with error bars for one dimension (one line per combination of the others
+/// for three or more), a heat map for two; the current chair and the recommended setting marked.
+/// Returns the figure and the verdict's text (with the interval against the current chair).
 pub(super) fn tuning(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
     inputs: &Inputs,
 ) -> Result<(Figure, String), StageError> {
+    use crate::optim::tune::DIMENSIONS;
+    use crate::report::heatmap::{HeatMap, Outline};
+    use crate::report::plot::Marker;
     let p = inputs.path(tune::settings(ctx))?;
     let s = read_table(&p)?;
-    let (len, crit) = (column(&s, &p, "lever_length_m")?, column(&s, &p, "criterion")?);
-    let (gear, dx, dy) = (column(&s, &p, "gear_ratio")?, column(&s, &p, "pivot_dx_m")?, column(&s, &p, "pivot_dy_m")?);
-    let combos = unique_in_order((0..len.len()).map(|i| (gear[i], dx[i], dy[i])));
-    let series: Vec<Series> = combos
-        .iter()
-        .enumerate()
-        .map(|(k, c)| {
-            let mut idx: Vec<usize> = (0..len.len()).filter(|&i| (gear[i], dx[i], dy[i]) == *c).collect();
-            idx.sort_by(|&a, &b| len[a].total_cmp(&len[b]));
-            let mut ser = Series::line(
-                format!("G {:.2}, pivot {:+.0}/{:+.0} mm", c.0, 1e3 * c.1, 1e3 * c.2),
-                idx.iter().map(|&i| len[i]).collect(),
-                idx.iter().map(|&i| crit[i]).collect(),
-                k + 1,
-            );
-            ser.points = true;
-            ser
-        })
-        .collect();
+    let dims: Vec<Vec<f64>> = DIMENSIONS.iter().map(|(k, _)| column(&s, &p, k)).collect::<Result<_, _>>()?;
+    let (mean, sd) = (column(&s, &p, "objective_mean")?, column(&s, &p, "objective_sd")?);
+    let (valid, current, recommended) =
+        (column(&s, &p, "valid")?, column(&s, &p, "current")?, column(&s, &p, "recommended")?);
+    let n = mean.len();
+    let shown = |i: usize| if valid[i] == 1.0 { mean[i] } else { f64::NAN };
+    let varying: Vec<usize> =
+        (0..DIMENSIONS.len()).filter(|&d| unique_in_order(dims[d].iter().map(|v| v.to_bits())).len() > 1).collect();
     let rec = read_json(&inputs.path(tune::recommendation(ctx))?)?;
-    let rec_text = match rec["setting"]["lever_length_m"].as_f64() {
-        Some(l) => format!(
-            "recommended: lever {:.3} m, G {:.2} (I = {:.1} J/m)",
-            l,
-            rec["setting"]["gear_ratio"].as_f64().unwrap_or(f64::NAN),
-            rec["criterion"].as_f64().unwrap_or(f64::NAN)
+    let verdict = rec["verdict_text"].as_str().unwrap_or("no verdict").to_string();
+    let interval = match (rec["difference"]["objective"]["diff"].as_f64(), rec["best"]["index"].as_u64()) {
+        (Some(d), Some(b)) => format!(
+            "; setting {b} vs current: {d:+.1} J/m, {:.1} % interval [{:+.1}, {:+.1}]",
+            100.0 * rec["adjusted_confidence"].as_f64().unwrap_or(f64::NAN),
+            rec["difference"]["objective"]["lo"].as_f64().unwrap_or(f64::NAN),
+            rec["difference"]["objective"]["hi"].as_f64().unwrap_or(f64::NAN)
         ),
-        None => "no setting propelled the chair".to_string(),
+        _ => String::new(),
     };
-    let fig = LineFigure {
-        title: format!("{}: {rec_text}", ctx.subject.id),
-        x_label: "lever length (m)".into(),
-        y_label: "I (J/m)".into(),
-        series,
-        width: Width::Single,
-        log_y: false,
+    let budget = &rec["budget"];
+    let caption = format!(
+        "Virtual fitting under the {} scenario: the optimizer's objective (J/m: the criterion I plus the \
+         scenario's speed terms) of each chair setting re-optimised {} times ({} evaluations per search, the same \
+         for every setting, the current chair included); mean ± SD over the replicates; settings that failed in \
+         a replicate are not drawn (heat map: grey). Square / black outline: the current chair; triangle / \
+         vermilion outline: the recommended setting. Verdict: {verdict}{interval}.",
+        rec["scenario"].as_str().unwrap_or("?"),
+        budget["replicates"],
+        budget["evaluations_per_search"],
+    );
+    let stem = figure(ctx, "tuning");
+    let title = format!("{}: {}", ctx.subject.id, short_verdict(&rec));
+    let svg = if varying.len() == 2 {
+        let (dx, dy) = (varying[0], varying[1]);
+        let mut xs =
+            unique_in_order(dims[dx].iter().map(|v| v.to_bits())).into_iter().map(f64::from_bits).collect::<Vec<_>>();
+        let mut ys =
+            unique_in_order(dims[dy].iter().map(|v| v.to_bits())).into_iter().map(f64::from_bits).collect::<Vec<_>>();
+        xs.sort_by(f64::total_cmp);
+        ys.sort_by(f64::total_cmp);
+        let mut z = vec![vec![f64::NAN; xs.len()]; ys.len()];
+        let mut text = vec![vec![String::new(); xs.len()]; ys.len()];
+        let mut outlines = Vec::new();
+        for i in 0..n {
+            let (Some(c), Some(r)) =
+                (xs.iter().position(|v| *v == dims[dx][i]), ys.iter().position(|v| *v == dims[dy][i]))
+            else {
+                continue;
+            };
+            z[r][c] = shown(i);
+            text[r][c] = if valid[i] == 1.0 { format!("{:.0}±{:.0}", mean[i], sd[i]) } else { "failed".into() };
+            if current[i] == 1.0 {
+                outlines.push((c, r, Outline::Current));
+            }
+            if recommended[i] == 1.0 {
+                outlines.push((c, r, Outline::Recommended));
+            }
+        }
+        let map = HeatMap {
+            title,
+            x_label: DIMENSIONS[dx].1.into(),
+            y_label: DIMENSIONS[dy].1.into(),
+            z_label: "objective (J/m)".into(),
+            x: xs,
+            y: ys,
+            z,
+            text,
+            outlines,
+            width: Width::Single,
+        };
+        commit(out, &stem, |st| map.write_scaled(st, cfg.png_scale))?
+    } else {
+        // x: the first varying dimension (lever length when none varies); one line per
+        // combination of the others.
+        let dx = varying.first().copied().unwrap_or(0);
+        let others: Vec<usize> = varying.iter().copied().filter(|&d| d != dx).collect();
+        let key = |i: usize| others.iter().map(|&d| dims[d][i].to_bits()).collect::<Vec<u64>>();
+        let combos = unique_in_order((0..n).map(key));
+        let mut series: Vec<Series> = combos
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let mut idx: Vec<usize> = (0..n).filter(|&i| key(i) == *c).collect();
+                idx.sort_by(|&a, &b| dims[dx][a].total_cmp(&dims[dx][b]));
+                let label = if others.is_empty() {
+                    "mean ± SD over replicates".to_string()
+                } else {
+                    others
+                        .iter()
+                        .map(|&d| format!("{} {}", DIMENSIONS[d].0, dims[d][idx[0]]))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                let mut ser = Series::line(
+                    label,
+                    idx.iter().map(|&i| dims[dx][i]).collect(),
+                    idx.iter().map(|&i| shown(i)).collect(),
+                    k + 1,
+                );
+                ser.points = true;
+                ser.error = Some(idx.iter().map(|&i| sd[i]).collect());
+                ser
+            })
+            .collect();
+        for (flag, label, marker, colour) in
+            [(&current, "current chair", Marker::Square, 0), (&recommended, "recommended", Marker::Triangle, 2)]
+        {
+            let idx: Vec<usize> = (0..n).filter(|&i| flag[i] == 1.0).collect();
+            if !idx.is_empty() {
+                series.push(Series::markers(
+                    label,
+                    idx.iter().map(|&i| dims[dx][i]).collect(),
+                    idx.iter().map(|&i| if valid[i] == 1.0 { mean[i] } else { f64::NAN }).collect(),
+                    colour,
+                    marker,
+                ));
+            }
+        }
+        let fig = LineFigure {
+            title,
+            x_label: DIMENSIONS[dx].1.into(),
+            y_label: "objective (J/m)".into(),
+            series,
+            width: Width::Single,
+            log_y: false,
+        };
+        line(out, cfg, &fig, &stem)?
     };
-    let f = Figure {
-        svg: line(out, cfg, &fig, &figure(ctx, "tuning"))?,
-        caption: "Virtual fitting: criterion I (J/m) of the re-optimised motion per lever length; each line one \
-                  gear ratio and pivot offset."
-            .into(),
-    };
-    Ok((f, rec_text))
+    Ok((Figure { svg, caption }, format!("{verdict}{interval}")))
+}
+
+/// The verdict in a few words for a figure title.
+fn short_verdict(rec: &serde_json::Value) -> String {
+    match rec["verdict"]["verdict"].as_str() {
+        Some("better") | Some("current_invalid") => {
+            let s = &rec["setting"];
+            format!(
+                "recommended lever {:.3} m, G {:.2}",
+                s["lever_length_m"].as_f64().unwrap_or(f64::NAN),
+                s["gear_ratio"].as_f64().unwrap_or(f64::NAN)
+            )
+        }
+        Some("no_better") => "no setting better than the current chair".into(),
+        _ => "no setting propels the chair".into(),
+    }
 }
 
 /// Joint-angle figures (the paper's Fig. 3): per joint, both arms as mean ± k·SD over the subject's
