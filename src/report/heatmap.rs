@@ -131,10 +131,11 @@ impl HeatMap {
             .margin(px(6.0))
             .x_label_area_size(px(30.0))
             .y_label_area_size(px(44.0))
-            .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented())?;
+            .build_cartesian_2d((0..nx as i32 - 1).into_segmented(), (0..ny as i32 - 1).into_segmented())?;
         let (xs, ys) = (self.x.clone(), self.y.clone());
-        let label = |vals: &[f64], v: &SegmentValue<usize>| match v {
-            SegmentValue::CenterOf(i) if *i < vals.len() => tick(vals[*i]),
+        // Integer ranges are inclusive: 0..n-1 holds the n cells.
+        let label = |vals: &[f64], v: &SegmentValue<i32>| match v {
+            SegmentValue::CenterOf(i) if *i >= 0 && (*i as usize) < vals.len() => tick(vals[*i as usize]),
             _ => String::new(),
         };
         chart
@@ -150,6 +151,7 @@ impl HeatMap {
             .axis_desc_style(font(9.0))
             .draw()?;
         let cell = |i: usize, j: usize| {
+            let (i, j) = (i as i32, j as i32);
             [(SegmentValue::Exact(i), SegmentValue::Exact(j)), (SegmentValue::Exact(i + 1), SegmentValue::Exact(j + 1))]
         };
         for (j, row) in self.z.iter().enumerate() {
@@ -166,7 +168,7 @@ impl HeatMap {
                     ));
                     chart.draw_series(std::iter::once(Text::new(
                         t.clone(),
-                        (SegmentValue::CenterOf(i), SegmentValue::CenterOf(j)),
+                        (SegmentValue::CenterOf(i as i32), SegmentValue::CenterOf(j as i32)),
                         style,
                     )))?;
                 }
@@ -246,6 +248,15 @@ mod tests {
         let png = std::fs::read(&out[1]).unwrap();
         let w = u32::from_be_bytes([png[16], png[17], png[18], png[19]]);
         assert_eq!(w, 2 * 356);
+        // One row is a map too.
+        let row = HeatMap {
+            y: vec![1.0],
+            z: vec![vec![1.0, 2.0, 3.0]],
+            text: vec![vec!["a".into(), "b".into(), "c".into()]],
+            outlines: vec![],
+            ..map.clone()
+        };
+        assert!(row.write_scaled(&dir.join("row"), 1).is_ok());
         let empty = HeatMap { z: vec![vec![f64::NAN; 3]; 2], ..map };
         assert!(empty.write_scaled(&dir.join("none"), 1).is_err());
         std::fs::remove_dir_all(&dir).ok();

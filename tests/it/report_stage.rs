@@ -85,7 +85,7 @@ fn reports_exports_and_playback_of_the_sample() {
     }
 
     // The tuning figure: the verdict of recommendation.json on the page, the current chair marked,
-    // and one vertical error bar (mean ± SD over replicates, in the line's colour) per valid setting.
+    // and one vertical error bar (mean ± SD over replicates) per setting with a spread.
     for s in ["S01", "S02"] {
         let dir = d.join("reports").join(s);
         let rec: serde_json::Value =
@@ -96,12 +96,15 @@ fn reports_exports_and_playback_of_the_sample() {
         let svg = std::fs::read_to_string(dir.join("figures/tuning.svg")).unwrap();
         assert!(svg.contains("current chair"), "{s}: the current chair is not marked");
         let t = propel::tables::Table::read_parquet(&d.join(format!("derived/{s}/tune/settings.parquet"))).unwrap();
-        let (valid, sd) = (t.floats("valid").unwrap(), t.floats("objective_sd").unwrap());
-        let want = valid.iter().zip(&sd).filter(|(v, s)| **v == 1.0 && **s > 0.0).count();
+        // Valid settings at their objective (blue), failed ones at their criterion I (orange).
+        let (valid, sd, i_sd) =
+            (t.floats("valid").unwrap(), t.floats("objective_sd").unwrap(), t.floats("criterion_sd").unwrap());
+        let want = (0..valid.len()).filter(|&i| if valid[i] == 1.0 { sd[i] > 0.0 } else { i_sd[i] > 0.0 }).count();
+        assert!(want >= 2, "{s}: spreads {sd:?} {i_sd:?}");
         let bars = svg
             .split("<polyline")
             .skip(1)
-            .filter(|p| p.contains("stroke=\"#0072B2\""))
+            .filter(|p| p.contains("stroke=\"#0072B2\"") || p.contains("stroke=\"#E69F00\""))
             .filter_map(|p| p.split("points=\"").nth(1).and_then(|q| q.split('"').next()))
             .filter(|pts| {
                 let xy: Vec<(f64, f64)> = pts

@@ -223,13 +223,15 @@ pub(super) fn lever_time(
 /// The tuning figure: the objective (mean ± SD over replicates) over the grid's varying
 /// dimensions: a curve with error bars for one dimension (one line per combination of the others
 /// for three or more), a heat map for two; the current chair and the recommended setting marked.
-/// Returns the figure and the verdict's text (with the interval against the current chair).
+/// Settings that failed a requirement in a replicate are drawn apart, at their criterion I (mean
+/// ± SD). Returns the figure (None when no setting has a finite value to draw) and the verdict's
+/// text (with the interval against the current chair).
 pub(super) fn tuning(
     ctx: &StageCtx,
     cfg: &ReportConfig,
     out: &mut Outputs,
     inputs: &Inputs,
-) -> Result<(Figure, String), StageError> {
+) -> Result<(Option<Figure>, String), StageError> {
     use crate::optim::tune::DIMENSIONS;
     use crate::report::heatmap::{HeatMap, Outline};
     use crate::report::plot::Marker;
@@ -237,10 +239,13 @@ pub(super) fn tuning(
     let s = read_table(&p)?;
     let dims: Vec<Vec<f64>> = DIMENSIONS.iter().map(|(k, _)| column(&s, &p, k)).collect::<Result<_, _>>()?;
     let (mean, sd) = (column(&s, &p, "objective_mean")?, column(&s, &p, "objective_sd")?);
+    let (i_mean, i_sd) = (column(&s, &p, "criterion_mean")?, column(&s, &p, "criterion_sd")?);
     let (valid, current, recommended) =
         (column(&s, &p, "valid")?, column(&s, &p, "current")?, column(&s, &p, "recommended")?);
     let n = mean.len();
     let shown = |i: usize| if valid[i] == 1.0 { mean[i] } else { f64::NAN };
+    // Where a setting's marker goes: its objective when valid, else its criterion I.
+    let at = |i: usize| if valid[i] == 1.0 { mean[i] } else { i_mean[i] };
     let varying: Vec<usize> =
         (0..DIMENSIONS.len()).filter(|&d| unique_in_order(dims[d].iter().map(|v| v.to_bits())).len() > 1).collect();
     let rec = read_json(&inputs.path(tune::recommendation(ctx))?)?;
@@ -254,12 +259,17 @@ pub(super) fn tuning(
         ),
         _ => String::new(),
     };
+    let text = format!("{verdict}{interval}");
+    if !(0..n).any(|i| at(i).is_finite()) || (varying.len() == 2 && !(0..n).any(|i| shown(i).is_finite())) {
+        return Ok((None, text));
+    }
     let budget = &rec["budget"];
     let caption = format!(
         "Virtual fitting under the {} scenario: the optimizer's objective (J/m: the criterion I plus the \
          scenario's speed terms) of each chair setting re-optimised {} times ({} evaluations per search, the same \
-         for every setting, the current chair included); mean ± SD over the replicates; settings that failed in \
-         a replicate are not drawn (heat map: grey). Square / black outline: the current chair; triangle / \
+         for every setting, the current chair included); mean ± SD over the replicates. Settings whose motion \
+         failed a requirement (distance, cycles) in a replicate are not compared: drawn in orange at their \
+         criterion I (heat map: grey). Square / black outline: the current chair; triangle / \
          vermilion outline: the recommended setting. Verdict: {verdict}{interval}.",
         rec["scenario"].as_str().unwrap_or("?"),
         budget["replicates"],
@@ -339,6 +349,18 @@ pub(super) fn tuning(
                 ser
             })
             .collect();
+        let failed: Vec<usize> = (0..n).filter(|&i| valid[i] != 1.0).collect();
+        if !failed.is_empty() {
+            let mut f = Series::markers(
+                "failed a requirement (its I)",
+                failed.iter().map(|&i| dims[dx][i]).collect(),
+                failed.iter().map(|&i| i_mean[i]).collect(),
+                6,
+                Marker::Circle,
+            );
+            f.error = Some(failed.iter().map(|&i| i_sd[i]).collect());
+            series.push(f);
+        }
         for (flag, label, marker, colour) in
             [(&current, "current chair", Marker::Square, 0), (&recommended, "recommended", Marker::Triangle, 2)]
         {
@@ -347,7 +369,7 @@ pub(super) fn tuning(
                 series.push(Series::markers(
                     label,
                     idx.iter().map(|&i| dims[dx][i]).collect(),
-                    idx.iter().map(|&i| if valid[i] == 1.0 { mean[i] } else { f64::NAN }).collect(),
+                    idx.iter().map(|&i| at(i)).collect(),
                     colour,
                     marker,
                 ));
@@ -363,7 +385,7 @@ pub(super) fn tuning(
         };
         line(out, cfg, &fig, &stem)?
     };
-    Ok((Figure { svg, caption }, format!("{verdict}{interval}")))
+    Ok((Some(Figure { svg, caption }), text))
 }
 
 /// The verdict in a few words for a figure title.

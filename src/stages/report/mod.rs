@@ -221,7 +221,7 @@ impl Stage for ReportStage {
         figs.extend(figures::cycle_curves(ctx, cfg, out, inputs)?);
         figs.push(figures::convergence(ctx, cfg, out, inputs)?);
         let (tune_fig, rec_text) = figures::tuning(ctx, cfg, out, inputs)?;
-        figs.push(tune_fig);
+        figs.extend(tune_fig);
         figs.extend(figures::marker_residuals(ctx, cfg, out, inputs)?);
 
         let mut files = vec![
