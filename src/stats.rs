@@ -8,7 +8,7 @@
 //! (g = 7, 9 terms), which is accurate to ~1e-15 relative for positive arguments.
 
 /// Mean and sample standard deviation (n − 1 in the denominator) of the finite values of `xs`;
-/// (NaN, NaN) without a finite value, SD NaN with one.
+/// (NaN, NaN) without a finite value, SD NaN with one. Units of the values.
 pub fn mean_sd(xs: &[f64]) -> (f64, f64) {
     let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
@@ -54,38 +54,31 @@ pub fn ln_gamma(x: f64) -> f64 {
 fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
     const TINY: f64 = 1e-300;
     let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
-    let mut c = 1.0;
+    let mut c: f64 = 1.0;
     let mut d = 1.0 - qab * x / qap;
     if d.abs() < TINY {
         d = TINY;
     }
     d = 1.0 / d;
     let mut h = d;
+    // One Lentz update of (d, c) by the coefficient aa; returns the factor d·c.
+    let step = |aa: f64, d: &mut f64, c: &mut f64| {
+        *d = 1.0 + aa * *d;
+        if d.abs() < TINY {
+            *d = TINY;
+        }
+        *c = 1.0 + aa / *c;
+        if c.abs() < TINY {
+            *c = TINY;
+        }
+        *d = 1.0 / *d;
+        *d * *c
+    };
     for m in 1..=10_000 {
         let m = f64::from(m);
         let m2 = 2.0 * m;
-        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        h *= d * c;
-        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < TINY {
-            d = TINY;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < TINY {
-            c = TINY;
-        }
-        d = 1.0 / d;
-        let del = d * c;
+        h *= step(m * (b - m) * x / ((qam + m2) * (a + m2)), &mut d, &mut c);
+        let del = step(-(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)), &mut d, &mut c);
         h *= del;
         if (del - 1.0).abs() < 1e-16 {
             break;

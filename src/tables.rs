@@ -310,21 +310,8 @@ pub fn fmt_pm(m: f64, s: f64, d: usize) -> String {
     }
 }
 
-/// Mean and sample standard deviation (n − 1) of the finite values; (NaN, NaN) without any,
-/// SD NaN with one. Units of the values.
-pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let x: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if x.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = x.len() as f64;
-    let m = x.iter().sum::<f64>() / n;
-    if x.len() < 2 {
-        return (m, f64::NAN);
-    }
-    let var = x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
-}
+/// Mean and sample standard deviation of the finite values ([`crate::stats::mean_sd`]).
+pub use crate::stats::mean_sd;
 
 #[cfg(test)]
 mod tests {
