@@ -185,9 +185,10 @@ const MAX_ONSETS: usize = 64;
 /// storage (nothing allocated per step, no trajectory).
 struct FitnessObserver<'l> {
     meter: EffortMeter,
-    /// [min, max] torque per model joint (N·m) and the peak ratio so far (joint, ratio).
+    /// [min, max] torque per model joint (N·m), and the lowest and highest torque per joint so far.
     limits: &'l [[f64; 2]],
-    peak: (Option<usize>, f64),
+    tau_lo: Vec<f64>,
+    tau_hi: Vec<f64>,
     last_phase: Phase,
     onsets: [f64; MAX_ONSETS],
     n_onsets: usize,
@@ -208,7 +209,8 @@ impl<'l> FitnessObserver<'l> {
         FitnessObserver {
             meter: EffortMeter::new(),
             limits,
-            peak: (None, f64::NAN),
+            tau_lo: vec![f64::INFINITY; n],
+            tau_hi: vec![f64::NEG_INFINITY; n],
             last_phase: start_phase,
             onsets: [0.0; MAX_ONSETS],
             n_onsets: 0,
@@ -222,6 +224,22 @@ impl<'l> FitnessObserver<'l> {
             wheel_first: f64::NAN,
             wheel_last: f64::NAN,
         }
+    }
+}
+
+impl FitnessObserver<'_> {
+    /// The joint and ratio of the highest torque relative to its limit: max over joints of
+    /// max(τ_max/max, τ_min/min) (the same as the per-step max of τ/max for τ ≥ 0, τ/min for
+    /// τ < 0, for limits min < 0 < max); (None, NaN) without limits.
+    fn peak(&self) -> (Option<usize>, f64) {
+        let mut best = (None, f64::NAN);
+        for (j, [lo, hi]) in self.limits.iter().enumerate().take(self.tau_hi.len()) {
+            let r = (self.tau_hi[j] / hi).max(self.tau_lo[j] / lo);
+            if r.is_finite() && (best.0.is_none() || r > best.1) {
+                best = (Some(j), r);
+            }
+        }
+        best
     }
 }
 
@@ -253,11 +271,9 @@ impl StepObserver for FitnessObserver<'_> {
         self.meter.add(state.t, tau, &state.qd, state.distance);
         self.lever_lo = self.lever_lo.min(state.lever_angle[0]);
         self.lever_hi = self.lever_hi.max(state.lever_angle[0]);
-        for (j, (t, [lo, hi])) in tau.iter().zip(self.limits).enumerate() {
-            let r = if *t >= 0.0 { t / hi } else { t / lo };
-            if r.is_finite() && (self.peak.0.is_none() || r > self.peak.1) {
-                self.peak = (Some(j), r);
-            }
+        for ((t, lo), hi) in tau.iter().zip(&mut self.tau_lo).zip(&mut self.tau_hi) {
+            *lo = lo.min(*t);
+            *hi = hi.max(*t);
         }
     }
 }
@@ -309,6 +325,7 @@ impl Problem<'_> {
         if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
             return e;
         }
+        let peak = obs.peak();
         let FitnessObserver {
             meter,
             onsets,
@@ -320,7 +337,6 @@ impl Problem<'_> {
             push_in_cycles_s,
             wheel_first,
             wheel_last,
-            peak,
             ..
         } = obs;
         e.diverged = false;
