@@ -680,8 +680,10 @@ pub fn settings_table(rec: &Recommendation) -> Table {
 pub fn runs_table(sweep: &Sweep) -> Table {
     let mut t = Table::new("tuning searches");
     let r = &sweep.runs;
-    let chosen: Vec<bool> =
-        r.iter().map(|x| sweep.replicates(x.setting).iter().any(|p| std::ptr::eq(p.run, x))).collect();
+    // Each setting's replicates once; a run is chosen when it is its replicate's best.
+    let best: Vec<*const Run> =
+        (0..sweep.settings.len()).flat_map(|i| sweep.replicates(i).into_iter().map(|p| p.run as *const Run)).collect();
+    let chosen: Vec<bool> = r.iter().map(|x| best.contains(&(x as *const Run))).collect();
     let _ = t.add_int("setting", r.iter().map(|x| x.setting as i64).collect());
     let _ = t.add_int("replicate", r.iter().map(|x| x.replicate as i64).collect());
     let _ = t.add_text("start", r.iter().map(|x| x.start.name().to_string()).collect());
