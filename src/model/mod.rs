@@ -51,6 +51,7 @@
 //! * inverse dynamics (RNEA) needs no inverse and is used as is.
 
 pub mod markers;
+pub mod osim;
 pub mod urdf;
 
 use nalgebra::{Matrix3, Vector3};

@@ -12,7 +12,8 @@
 //!
 //! Outputs, in derived/<subject>/model/: `model.urdf` (two 7-DOF arms on a fixed
 //! thorax, ISB world, gravity (0, -9.81, 0): [`crate::anthro::arm_urdf`]),
-//! `model.markers.toml` (its marker sidecar) and `model.report.json` (where every
+//! `model.markers.toml` (its marker sidecar), `model.osim` (the same model for OpenSim 4:
+//! [`crate::model::osim`]) and `model.report.json` (where every
 //! length came from, the segment parameters, the static markers' means and spreads,
 //! every marker's placement and source, and the notes of the refinement).
 //!
@@ -31,7 +32,7 @@ use super::outputs::{model::*, preprocess};
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError};
 use crate::anthro::CalibrationMode;
 use crate::anthro::subject_model::{
-    Body, MarkerAccumulator, MarkerMean, ModelConfig, Refinement, build_model_from, initial_params,
+    Body, BuiltModel, MarkerAccumulator, MarkerMean, ModelConfig, Refinement, build_model_from, initial_params,
 };
 use crate::calibration::{CalibrationTrial, FunctionalOptions};
 use crate::config::{Config, Subject, Trial, TrialKind};
@@ -119,12 +120,27 @@ impl<'a> Calibration<'a> {
     }
 }
 
+/// The built model as OpenSim `.osim` text ([`crate::model::osim`]): the URDF and its markers
+/// loaded as every later stage loads them (ISB gravity), so the two files describe one model.
+fn opensim_model(built: &BuiltModel, urdf_path: &Path, subject: &str) -> Result<String, StageError> {
+    let file = urdf_path.display().to_string();
+    let mut model = crate::model::urdf::load_str(&built.urdf, &file)?;
+    let side = crate::model::markers::sidecar_path(urdf_path).display().to_string();
+    let specs = crate::model::markers::parse_markers(built.markers_toml.as_bytes(), &side)
+        .map_err(crate::model::urdf::UrdfError::Markers)?;
+    model.set_markers(&specs).map_err(|m| {
+        crate::model::urdf::UrdfError::Markers(crate::readers::ReadError::new(&side, "", m.to_string()))
+    })?;
+    model.set_gravity(nalgebra::Vector3::from(crate::model::GRAVITY_ISB));
+    Ok(crate::model::osim::to_osim(&model, &format!("propel model stage, subject {subject}")))
+}
+
 impl Stage for ModelStage {
     fn name(&self) -> &'static str {
         STAGE
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[preprocess::STAGE]
@@ -214,8 +230,10 @@ impl Stage for ModelStage {
                 }
             }
         };
+        let osim_text = opensim_model(&built, &urdf(ctx), &s.id)?;
         out.write_bytes(urdf(ctx), built.urdf.as_bytes())?;
         out.write_bytes(markers(ctx), built.markers_toml.as_bytes())?;
+        out.write_bytes(osim(ctx), osim_text.as_bytes())?;
         out.write_json(report(ctx), &built.report)?;
         Ok(built.summary)
     }

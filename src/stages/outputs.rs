@@ -63,6 +63,10 @@ pub mod model {
     pub fn markers(ctx: &StageCtx) -> PathBuf {
         file(ctx, STAGE, "model.markers.toml")
     }
+    /// The same model as an OpenSim 4 model file.
+    pub fn osim(ctx: &StageCtx) -> PathBuf {
+        file(ctx, STAGE, "model.osim")
+    }
     pub fn report(ctx: &StageCtx) -> PathBuf {
         file(ctx, STAGE, "model.report.json")
     }
@@ -89,6 +93,17 @@ pub mod id {
     }
     pub fn report(ctx: &StageCtx, trial: &str) -> PathBuf {
         file(ctx, STAGE, &format!("{trial}.report.json"))
+    }
+    /// The filtered joint angles the torques were computed from, OpenSim `.mot` (degrees).
+    pub fn kinematics_mot(ctx: &StageCtx, trial: &str) -> PathBuf {
+        file(ctx, STAGE, &format!("{trial}.kinematics.mot"))
+    }
+    /// The hand loads as OpenSim external loads: data file and `ExternalLoads` set.
+    pub fn external_loads_mot(ctx: &StageCtx, trial: &str) -> PathBuf {
+        file(ctx, STAGE, &format!("{trial}.external_loads.mot"))
+    }
+    pub fn external_loads_xml(ctx: &StageCtx, trial: &str) -> PathBuf {
+        file(ctx, STAGE, &format!("{trial}.external_loads.xml"))
     }
 }
 
