@@ -15,10 +15,12 @@
 //!
 //! Outputs, in derived/<s>/id/: `<trial>.parquet` (the channels of
 //! [`crate::kinetics::inverse_dynamics`], stream "id") and `<trial>.report.json` (load source per
-//! side, NaN frames, per-joint torque range, chunks).
+//! side, NaN frames, per-joint torque range, chunks), and for OpenSim's InverseDynamicsTool with
+//! the subject's model.osim: `<trial>.kinematics.mot` (the filtered angles the torques belong to,
+//! degrees) and `<trial>.external_loads.mot` + `.xml` (the hand loads applied).
 
 use super::outputs::{
-    id::{STAGE, report, torques},
+    id::{STAGE, external_loads_mot, external_loads_xml, kinematics_mot, report, torques},
     ik, model, preprocess,
 };
 use super::{Inputs, Outputs, Plan, Stage, StageCtx, StageError, TrialContext};
@@ -48,7 +50,7 @@ impl Stage for IdStage {
         STAGE
     }
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn upstream(&self) -> &'static [&'static str] {
         &[preprocess::STAGE, model::STAGE, ik::STAGE]
@@ -93,6 +95,7 @@ impl Stage for IdStage {
                 .in_trial(&t.name)?;
             r["subject"] = json!(ctx.subject.id);
             r["trial"] = json!(t.name);
+            opensim_files(ctx, &model, &t.name, &tmp, out)?;
             frames += r["frames"].as_u64().unwrap_or(0) as usize;
             nan += r["frames_with_nan_torques"].as_u64().unwrap_or(0) as usize;
             trials += 1;
@@ -100,6 +103,49 @@ impl Stage for IdStage {
         }
         Ok(format!("{trials} trials, {frames} frames, {nan} with NaN torques"))
     }
+}
+
+/// The trial's inverse dynamics as OpenSim's InverseDynamicsTool takes it, beside the torques:
+/// the filtered angles (`.kinematics.mot`, the state the torques belong to; run the tool with no
+/// further filter) and the hand loads (`.external_loads.mot` + `.xml`, [`crate::report::export`]),
+/// for the subject's `model.osim`, both over the longest run of frames where the angles and every
+/// known hand load are finite.
+fn opensim_files(
+    ctx: &StageCtx,
+    model: &crate::model::Model,
+    trial: &str,
+    torques_tmp: &Path,
+    out: &mut Outputs,
+) -> Result<(), StageError> {
+    use crate::report::export::{angles_mot_rows, external_loads, longest_finite_run};
+    use crate::series::Samples;
+    let ts = crate::parquet_io::read_timeseries(torques_tmp)?;
+    // One gap-free run of the angles and of every known hand load (OpenSim stops at a NaN row).
+    let mut cols: Vec<&[f64]> = Vec::new();
+    let mut split: Vec<Vec<f64>> = Vec::new();
+    for c in &ts.channels {
+        match &c.samples {
+            Samples::Scalar(v) if c.name.starts_with("q.") => cols.push(v),
+            Samples::Point(p) if c.name.starts_with("hand_") && p.iter().any(|x| x[0].is_finite()) => {
+                split.extend((0..3).map(|k| p.iter().map(|x| x[k]).collect::<Vec<f64>>()));
+            }
+            _ => {}
+        }
+    }
+    cols.extend(split.iter().map(Vec::as_slice));
+    let rows = longest_finite_run(&cols, ts.len);
+    let title = format!("{} {trial} inverse-dynamics kinematics", ctx.subject.id);
+    if let Some(mot) = angles_mot_rows(&title, &ts, rows.clone()) {
+        out.write_bytes(kinematics_mot(ctx, trial), mot.as_bytes())?;
+    }
+    let data = external_loads_mot(ctx, trial);
+    let datafile = data.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let title = format!("{} {trial} hand loads", ctx.subject.id);
+    if let Some(files) = external_loads(&title, &ts, model, &datafile, rows) {
+        out.write_bytes(data, files.mot.as_bytes())?;
+        out.write_bytes(external_loads_xml(ctx, trial), files.xml.as_bytes())?;
+    }
+    Ok(())
 }
 
 /// The thorax landmarks of `[ik]` when the angles are in the thorax frame, else None.
