@@ -133,8 +133,9 @@
 //!   (as in the paper); the left load is in the truth only.
 //! * `propulsion.truth.parquet` (120 Hz, marker clock): `q.<joint>` (rad), `tau.<joint>`
 //!   (N·m, RNEA with the lever's reaction on each hand as an external wrench at the grip
-//!   frame; gravity (0, −9.81, 0)), `lever_angle` (rad), `grip_force_r`/`_l` (N, world, the
-//!   load the hand applies to the handle), `wheel_rate` (rad/s); events `push_onset`,
+//!   frame; gravity (0, −9.81, 0)), `lever_angle` (rad), `grip_force_r`/`_l` (N, world) and
+//!   `grip_moment_r`/`_l` (N·m about the grip point, world): the load the hand applies to the
+//!   handle, minus the wrench the RNEA applies to the hand; `wheel_rate` (rad/s); events `push_onset`,
 //!   `clutch_engage`, `clutch_release`, `recovery_onset`. Values
 //!   are quantised to 2⁻²⁴ rad and 2⁻¹⁶ N·m / N so that Zstd keeps raw/ small.
 //! * `propulsion.truth.json`: cycles (push onset, recovery onset, period, push fraction, the
@@ -289,6 +290,13 @@ fn draw_subject(rng: &mut ChaCha8Rng, i: usize) -> SynthSubject {
         mass_kg: (m * 10.0).round() / 10.0,
         handle_distance_m: (d * 1000.0).round() / 1000.0,
     }
+}
+
+/// The model the sample's motion, markers and truth torques of `sub` are generated on (seated
+/// segment lengths and shoulders, the default marker placements, gravity (0, −9.81, 0)): for
+/// checks of the truth by an independent implementation (e.g. OpenSim on its `.osim`).
+pub fn generating_model(sub: &SynthSubject) -> Result<crate::model::Model, SynthError> {
+    Ok(build_setup(sub)?.model)
 }
 
 /// Marker names of the 31-marker set, in file order (the model's 30 plus RLEVER).

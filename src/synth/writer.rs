@@ -266,6 +266,7 @@ pub(super) fn write_subject(
     let mut lever = Vec::with_capacity(n);
     let mut wheel = Vec::with_capacity(n);
     let mut grip_f = [Vec::with_capacity(n), Vec::with_capacity(n)];
+    let mut grip_m = [Vec::with_capacity(n), Vec::with_capacity(n)];
     for i in 0..n {
         let t = i as f64 / rate;
         let k = i * step + 1;
@@ -283,6 +284,7 @@ pub(super) fn write_subject(
             let (fs, ms) = if a.side > 0.0 { (fw, mw) } else { (mirror(fw), V3::new(-mw.x, -mw.y, mw.z)) };
             wrenches.push(ExternalWrench::at_frame(a.grip, -fs, -ms));
             grip_f[if a.side > 0.0 { 0 } else { 1 }].push([quant(fs.x, 16), quant(fs.y, 16), quant(fs.z, 16)]);
+            grip_m[if a.side > 0.0 { 0 } else { 1 }].push([quant(ms.x, 16), quant(ms.y, 16), quant(ms.z, 16)]);
         }
         let tau = dynamics::rnea::rnea(model, &mut data, q0, &qd, &qdd, &wrenches)
             .map_err(|source| SynthError::Dynamics { during: "truth torques", source })?;
@@ -355,6 +357,9 @@ pub(super) fn write_subject(
     let [gr, gl] = grip_f;
     ts.push(Channel::point("grip_force_r", ChannelKind::Force, "N", "N", gr));
     ts.push(Channel::point("grip_force_l", ChannelKind::Force, "N", "N", gl));
+    let [mr, ml] = grip_m;
+    ts.push(Channel::point("grip_moment_r", ChannelKind::Moment, "N·m", "N·m", mr));
+    ts.push(Channel::point("grip_moment_l", ChannelKind::Moment, "N·m", "N·m", ml));
     ts.push(Channel::scalar("wheel_rate", ChannelKind::AngularVelocity, "rad/s", "rad/s", wheel));
     let end = n.saturating_sub(1) as f64 / rate;
     // Midpoint-rule integral of `f` over [a, b].
