@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 /// The example's pipeline.toml in a scratch folder (paths to ../shared made absolute), or None
 /// when ../shared/data is missing.
-fn example_project(name: &str, needs: &str) -> Option<PathBuf> {
+pub fn example_project(name: &str, needs: &str) -> Option<PathBuf> {
     let data = shared_dir().join("data").join(needs);
     if !data.exists() {
         eprintln!("skipped: {} not found (the shared data are not shipped with the repository)", data.display());

@@ -14,6 +14,7 @@ mod kill_resume;
 mod labels_real;
 mod layering;
 mod mutation;
+mod opensim_crosscheck;
 mod optimize_stage;
 mod pipeline_cli;
 mod preprocess;
