@@ -27,6 +27,9 @@ pub struct C3dHeader {
     pub parameter_block: u8,
     /// Word 1, high byte: 0x50 in a C3D file.
     pub magic: u8,
+    /// Byte 4 of the parameter section as stored: 84 Intel, 85 DEC, 86 MIPS; any
+    /// other value is read as Intel (see [`parse_header`]).
+    pub processor_byte: u8,
     /// Word 2: number of 3-D points.
     pub point_count: u16,
     /// Word 3: analog samples per 3-D frame, all channels (channels x samples per frame).
@@ -60,8 +63,12 @@ pub struct C3dHeader {
 /// Reads the header and the processor type (which decides how the header words are read).
 /// Rates in Hz, event times in s, frame numbers and counts as stored.
 ///
+/// An unknown processor byte (0, or anything but 84/85/86) is read as Intel, as
+/// ezc3d and BTK do; [`C3dHeader::processor_byte`] keeps the stored value and
+/// [`parse`](super::parse) records a warning.
+///
 /// Errors: file shorter than 512 bytes, key byte not 0x50, parameter block
-/// pointer 0 or 1 or past the end of the file, unknown processor byte.
+/// pointer 0 or 1 or past the end of the file.
 pub fn parse_header(bytes: &[u8], file: &str) -> Result<(C3dHeader, Processor), ReadError> {
     header_from(&Src::whole(bytes), file)
 }
@@ -93,13 +100,8 @@ pub(super) fn header_from(src: &Src, file: &str) -> Result<(C3dHeader, Processor
             format!("parameter section (block {parameter_block}) starts past the end of the file ({} bytes)", src.len),
         ));
     };
-    let Some(processor) = Processor::from_byte(pb[3]) else {
-        return Err(ReadError::new(
-            file,
-            format!("byte {}", pstart + 4),
-            format!("unknown processor type {}; expected 84 (Intel), 85 (DEC) or 86 (MIPS)", pb[3]),
-        ));
-    };
+    let processor_byte = pb[3];
+    let processor = Processor::from_byte(processor_byte).unwrap_or(Processor::Intel);
     let word = |w: usize| -> u16 { src.rd::<2>((w - 1) * 2).map_or(0, |b| processor.u16(b)) };
     let float = |w: usize| -> f32 { src.rd::<4>((w - 1) * 2).map_or(f32::NAN, |b| processor.f32(b)) };
     let event_count = word(151);
@@ -114,6 +116,7 @@ pub(super) fn header_from(src: &Src, file: &str) -> Result<(C3dHeader, Processor
     let header = C3dHeader {
         parameter_block,
         magic,
+        processor_byte,
         point_count: word(2),
         analog_words_per_frame: word(3),
         first_frame: word(4),

@@ -42,6 +42,25 @@ pub struct ForcePlatformInfo {
     pub corners: Vec<f64>,
     /// FORCE_PLATFORM:CAL_MATRIX is present (any size).
     pub has_cal_matrix: bool,
+    /// FORCE_PLATFORM:CAL_MATRIX dimensions as stored (e.g. [6, 6, plates]; empty without it).
+    pub cal_matrix_dims: Vec<usize>,
+    /// FORCE_PLATFORM:CAL_MATRIX values in storage order (first dimension fastest),
+    /// plate after plate: for type-4 plates 36 per plate, the channel-to-load
+    /// sensitivities (empty without the parameter).
+    pub cal_matrix: Vec<f64>,
+}
+
+impl ForcePlatformInfo {
+    /// The CAL_MATRIX values of plate `i` (0-based): the `dims[0] x dims[1]` block
+    /// of the i-th plate, None when there is no such block.
+    pub fn cal_matrix_of(&self, i: usize) -> Option<&[f64]> {
+        let per = match self.cal_matrix_dims.as_slice() {
+            [r, c, ..] => r.checked_mul(*c)?,
+            _ => return None,
+        };
+        let start = i.checked_mul(per)?;
+        self.cal_matrix.get(start..start.checked_add(per)?).filter(|b| !b.is_empty())
+    }
 }
 
 /// A parsed C3D file: header, parameters and data in source units and axes.
@@ -142,6 +161,12 @@ impl C3d {
 pub(super) fn parse_meta(src: &Src, file: &str) -> Result<(C3d, FrameLayout), ReadError> {
     let (header, processor) = header_from(src, file)?;
     let mut warnings = Vec::new();
+    if Processor::from_byte(header.processor_byte).is_none() {
+        warnings.push(format!(
+            "unknown processor type {} (parameter section byte 4; expected 84 Intel, 85 DEC or 86 MIPS); read as Intel",
+            header.processor_byte
+        ));
+    }
     let pstart = (usize::from(header.parameter_block) - 1) * BLOCK;
     let groups = parse_parameters(src, processor, pstart, file, &mut warnings)?;
 
@@ -533,6 +558,8 @@ fn force_platform_info(groups: &[Group]) -> Option<ForcePlatformInfo> {
             origin: floats("ORIGIN"),
             corners: floats("CORNERS"),
             has_cal_matrix: g.param("CAL_MATRIX").is_some(),
+            cal_matrix_dims: g.param("CAL_MATRIX").map(|p| p.dims.clone()).unwrap_or_default(),
+            cal_matrix: floats("CAL_MATRIX"),
         }
     })
 }

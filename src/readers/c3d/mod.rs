@@ -13,7 +13,8 @@
 //! - Processor types from the parameter section: 84 Intel (little-endian IEEE),
 //!   85 DEC (little-endian words, VAX F-floats: 16-bit words swapped, exponent
 //!   bias two higher, i.e. IEEE value / 4) and 86 MIPS/SGI (big-endian IEEE), in
-//!   the header, the parameters and the data.
+//!   the header, the parameters and the data. Any other processor byte (0 or
+//!   unknown) is read as Intel with a warning, the default of ezc3d and BTK.
 //! - Parameters: groups (negative ids) and parameters (positive ids), locked flag,
 //!   names, next-record offsets, data types -1 char, 1 byte, 2 int16, 4 float,
 //!   dimensions and descriptions. Records are followed through their offsets
@@ -52,7 +53,7 @@
 //!   with trailing blanks and NULs removed, leading and inner blanks kept.
 //! - EVENT group (LABELS, CONTEXTS, TIMES as 2 x N minutes/seconds, USED), header
 //!   events, and the FORCE_PLATFORM parameters (USED, TYPE, CHANNEL, ORIGIN,
-//!   CORNERS, CAL_MATRIX presence).
+//!   CORNERS, CAL_MATRIX values and dimensions).
 //!
 //! [`to_recording`] converts to SI (m) and the ISB frame and records what it did.
 //! [`C3dStream`] reads a file from disk (or any `Read + Seek`) block by block with the

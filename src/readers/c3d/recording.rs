@@ -254,6 +254,9 @@ pub(super) fn recording_shell(
         None => "none (no FORCE_PLATFORM group)".into(),
     };
     fact("force platforms", fp);
+    if let Some(f) = c3d.force_platforms.as_ref().filter(|f| f.has_cal_matrix) {
+        fact("force platform CAL_MATRIX", cal_matrix_text(f));
+    }
     fact("parameter groups", c3d.group_names().join(", "));
     if !c3d.warnings.is_empty() {
         fact("warnings", c3d.warnings.join("; "));
@@ -323,6 +326,26 @@ pub(super) fn recording_shell(
         streams.push(analog);
     }
     Recording { format: "C3D".into(), source: file.to_string(), facts, streams }
+}
+
+/// FORCE_PLATFORM:CAL_MATRIX for `inspect`: its dimensions, then each plate's
+/// matrix row by row (`dims[0]` rows of `dims[1]` values, stored column-major).
+fn cal_matrix_text(f: &super::ForcePlatformInfo) -> String {
+    let dims: Vec<String> = f.cal_matrix_dims.iter().map(usize::to_string).collect();
+    let mut s = format!("dims [{}], {} values", dims.join(", "), f.cal_matrix.len());
+    let (rows, cols) = match f.cal_matrix_dims.as_slice() {
+        [r, c, ..] => (*r, *c),
+        _ => return s,
+    };
+    let mut plate = 0;
+    while let Some(m) = f.cal_matrix_of(plate) {
+        let text: Vec<String> = (0..rows)
+            .map(|r| (0..cols).map(|c| m.get(c * rows + r).map_or(String::new(), f64::to_string)).collect::<Vec<_>>().join(" "))
+            .collect();
+        s.push_str(&format!("; plate {}: [{}]", plate + 1, text.join("; ")));
+        plate += 1;
+    }
+    s
 }
 
 #[cfg(test)]

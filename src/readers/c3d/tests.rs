@@ -280,3 +280,75 @@ fn kineticstoolkit_racing_file() {
     assert!(m.provenance.iter().any(|l| l.contains("x 1")));
     assert!((m.duration_s() - 699.0 / c.point_rate).abs() < 1e-9);
 }
+
+/// A processor byte of 0 or another unknown value is read as Intel (ezc3d / BTK
+/// default) with a warning that names the byte, instead of refusing the file.
+#[test]
+fn unknown_processor_byte_is_read_as_intel_with_a_warning() {
+    let mut spec = C3dWriteSpec::new(vec!["A".into(), "B".into()], 100.0, 3);
+    spec.point_units = "m".into();
+    let pts: Vec<Vec<[f64; 3]>> = vec![
+        (0..3).map(|i| [i as f64, 0.5, -0.25]).collect(),
+        (0..3).map(|i| [0.0, 1.0, i as f64 * 0.125]).collect(),
+    ];
+    let intel = write_c3d(&spec, &pts, &[]).unwrap();
+    assert_eq!(intel[512 + 3], 84);
+    let want = parse(&intel, "w.c3d").unwrap();
+    assert!(want.warnings.is_empty(), "{:?}", want.warnings);
+    for byte in [0u8, 1, 83, 87, 255] {
+        let mut f = intel.clone();
+        f[512 + 3] = byte;
+        let (h, p) = parse_header(&f, "p.c3d").unwrap();
+        assert_eq!((h.processor_byte, p), (byte, Processor::Intel));
+        let c = parse(&f, "p.c3d").unwrap_or_else(|e| panic!("processor byte {byte}: {e}"));
+        assert_eq!(c.processor, Processor::Intel);
+        assert_eq!(c.points, want.points, "processor byte {byte}");
+        assert_eq!(c.point_labels, want.point_labels);
+        let w = format!("unknown processor type {byte} ");
+        assert!(c.warnings.iter().any(|x| x.starts_with(&w) && x.ends_with("read as Intel")), "{:?}", c.warnings);
+        let r = to_recording(&c, "p.c3d", None);
+        assert!(r.facts.iter().any(|(k, v)| k == "warnings" && v.contains(&w)), "{:?}", r.facts);
+    }
+}
+
+/// FORCE_PLATFORM:CAL_MATRIX (6 x 6 per type-4 plate) is kept with its dimensions
+/// and printed by `inspect` (the "force platform CAL_MATRIX" fact), row by row.
+#[test]
+fn force_platform_cal_matrix_is_reported() {
+    let fp_file = |cal: Option<&[f32]>| {
+        let mut b = Builder::new(Processor::Intel);
+        b.group(1, "POINT");
+        b.group(5, "FORCE_PLATFORM");
+        b.int(1, "USED", &[0], &[]);
+        b.float(1, "RATE", &[100.0], &[]);
+        b.int(5, "USED", &[2], &[]);
+        b.int(5, "TYPE", &[4, 4], &[2]);
+        if let Some(v) = cal {
+            b.float(5, "CAL_MATRIX", v, &[6, 6, 2]);
+        }
+        b.file(0, 0, 1, 0, -1.0, 0, 100.0, &[])
+    };
+    let values: Vec<f32> = (1..=72).map(|v| v as f32).collect();
+    let c = parse(&fp_file(Some(&values)), "fp.c3d").unwrap();
+    let fp = c.force_platforms.as_ref().unwrap();
+    assert!(fp.has_cal_matrix);
+    assert_eq!(fp.cal_matrix_dims, vec![6, 6, 2]);
+    assert_eq!(fp.cal_matrix.len(), 72);
+    assert_eq!(fp.cal_matrix_of(0).unwrap(), &values[..36].iter().map(|&v| f64::from(v)).collect::<Vec<_>>()[..]);
+    assert_eq!(fp.cal_matrix_of(1).unwrap()[0], 37.0);
+    assert!(fp.cal_matrix_of(2).is_none());
+    let r = to_recording(&c, "fp.c3d", None);
+    let fact = r.facts.iter().find(|(k, _)| k == "force platform CAL_MATRIX").map(|(_, v)| v.as_str());
+    let fact = fact.unwrap_or_else(|| panic!("no CAL_MATRIX fact in {:?}", r.facts));
+    assert!(fact.starts_with("dims [6, 6, 2], 72 values"), "{fact}");
+    // Stored column-major: row 1 of plate 1 is elements 0, 6, 12, ... .
+    assert!(fact.contains("plate 1: [1 7 13 19 25 31; 2 8 14"), "{fact}");
+    assert!(fact.contains("plate 2: [37 43 49"), "{fact}");
+    assert!(crate::inspect::describe(&r).contains("force platform CAL_MATRIX: dims [6, 6, 2]"));
+
+    let c = parse(&fp_file(None), "fp.c3d").unwrap();
+    let fp = c.force_platforms.as_ref().unwrap();
+    assert!(!fp.has_cal_matrix && fp.cal_matrix.is_empty() && fp.cal_matrix_dims.is_empty());
+    let r = to_recording(&c, "fp.c3d", None);
+    assert!(!r.facts.iter().any(|(k, _)| k == "force platform CAL_MATRIX"));
+}
