@@ -23,11 +23,17 @@
 //!   `NumMarkers 28`, 34 names, axis row `X1..Z28`, some rows carrying numbers for
 //!   the 6 extra virtual markers). Policy: the number of markers is the number of
 //!   triplets of the axis row when that row is a consistent `X1 Y1 Z1 .. Xn Yn Zn`
-//!   sequence; otherwise the number of names; with no names, the larger of header
-//!   `NumMarkers` and the highest marker slot holding a value. Names beyond the
-//!   marker count are kept in [`Trc::extra_names`] ("names without coordinates")
-//!   and numbers beyond the marker columns are ignored (rows counted in
-//!   [`Trc::n_rows_extra_values`]). Markers without a name are called `Marker<k>`.
+//!   sequence; otherwise the number of names. Names beyond the marker count are
+//!   kept in [`Trc::extra_names`] ("names without coordinates") and numbers beyond
+//!   the marker columns are ignored (rows counted in [`Trc::n_rows_extra_values`]).
+//!   Triplets beyond the names are called `Marker<k>`, with a warning.
+//! * An empty name row (line 4 has nothing after `Frame#` and `Time`): no
+//!   markers and no labels (names are not invented), with a warning that gives
+//!   header `NumMarkers` and the marker columns holding values; rows and times
+//!   are still read.
+//! * Header rows (lines 2 and 3) tokenised as OpenSim does: whitespace-separated,
+//!   empty tokens skipped, so doubled tabs between values (OpenSim Moco) are read.
+//!   Data rows stay positional (an empty cell is a missing coordinate).
 //! * `OrigNumFrames`/`NumFrames`/`NumMarkers` that disagree with the data: the data
 //!   win, the header values are reported as facts.
 //! * A header shorter than 5 lines (BTK's `Truncated.trc`), a missing or
@@ -71,8 +77,10 @@ use crate::series::{AxisMap, Recording};
 pub struct Trc {
     /// Cells of line 1 (`PathFileType`, `4`, `(X/Y/Z)`, file name, ...), untrimmed.
     pub path_file_type: Vec<String>,
-    /// Header keys of line 2 with the values of line 3, trimmed, in file order
-    /// (keys that are empty are skipped; a key without a value gets "").
+    /// Header keys of line 2 with the values of line 3, trimmed, in file order,
+    /// paired as OpenSim does (non-empty tokens in order; by position when the two
+    /// rows have different token counts, then empty keys are skipped and a key
+    /// without a value gets "").
     pub header: Vec<(String, String)>,
     /// `DataRate` in Hz.
     pub data_rate: f64,
@@ -95,7 +103,8 @@ pub struct Trc {
     /// Number of `Xk Yk Zk` triplets when the axis row is a consistent sequence.
     pub axis_triplets: Option<usize>,
     /// One label per marker (`labels.len()` markers): the names in order,
-    /// `Marker<k>` (1-based) where the name row has too few names.
+    /// `Marker<k>` (1-based) where the name row has fewer names than the axis row
+    /// has triplets (with a warning). Empty when line 4 names no marker.
     pub labels: Vec<String>,
     /// Names beyond the marker count ("names without coordinates").
     pub extra_names: Vec<String>,
@@ -140,6 +149,9 @@ pub struct Trc {
     pub n_blank_lines: usize,
     /// "LF", "CRLF", "CR", "mixed" or "none".
     pub line_endings: String,
+    /// Irregularities that were tolerated (no marker names, invented names), also
+    /// in the recording's `warnings` fact and provenance.
+    pub warnings: Vec<String>,
 }
 
 impl Trc {

@@ -58,6 +58,30 @@ fn unit_scale(units: &str) -> Option<f64> {
     }
 }
 
+/// Header keys (line 2) with their values (line 3), trimmed. As OpenSim's TRC
+/// reader does, both rows are split into whitespace-separated tokens with empty
+/// tokens skipped and paired in order, so doubled tabs between the values (OpenSim
+/// Moco writes `100.0<TAB><TAB>100.0<TAB><TAB>238...`) or space padding do not
+/// shift a value to another key. When the two rows have different token counts
+/// (an empty value cell, a value with a blank inside) the cells are paired by
+/// position instead; keys that are empty are skipped, a key without a value gets "".
+/// Data rows are never split this way: there an empty cell is a missing coordinate.
+fn header_pairs(keys_line: &str, values_line: &str, delim: Delim) -> Vec<(String, String)> {
+    let keys: Vec<&str> = keys_line.split_whitespace().collect();
+    let values: Vec<&str> = values_line.split_whitespace().collect();
+    if keys.len() == values.len() {
+        return keys.iter().zip(&values).map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    }
+    let values = cells(values_line, delim);
+    cells(keys_line, delim)
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (k.trim(), values.get(i).map_or("", |v| v.trim())))
+        .filter(|(k, _)| !k.is_empty())
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect()
+}
+
 /// Parses a TRC file. Coordinates stay in the file's units and axes (see
 /// [`Trc::units`], [`Trc::unit_scale`]); times in s; rates in Hz.
 ///
@@ -87,17 +111,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Trc, ReadError> {
     let delim = if line(1).contains('\t') { Delim::Tab } else { Delim::Whitespace };
     let path_file_type: Vec<String> = cells(first, delim).iter().map(|s| s.to_string()).collect();
 
-    let keys = cells(line(1), delim);
-    let values = cells(line(2), delim);
-    let mut header = Vec::new();
-    for (i, k) in keys.iter().enumerate() {
-        let k = k.trim();
-        if k.is_empty() {
-            continue;
-        }
-        let v = values.get(i).map(|v| v.trim()).unwrap_or("");
-        header.push((k.to_string(), v.to_string()));
-    }
+    let header = header_pairs(line(1), line(2), delim);
     let find = |key: &str| header.iter().find(|(k, _)| k.eq_ignore_ascii_case(key)).map(|(_, v)| v.as_str());
     let rate_text = find("DataRate").ok_or_else(|| {
         ReadError::new(file, "line 2", "no DataRate key in the header (expected DataRate, CameraRate, NumFrames, ...)")
@@ -148,9 +162,20 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Trc, ReadError> {
         }
     }
 
+    let mut warnings = Vec::new();
     let (n, marker_count_rule) = match (axis_n, names.len()) {
+        (_, 0) => {
+            // No names: nothing to call the columns, so no markers (names are not invented).
+            let h = num_markers_header.map_or_else(|| "absent".to_string(), |h| h.to_string());
+            warnings.push(format!(
+                "line 4 names no markers: no marker read (header NumMarkers {h}, axis-row triplets {}, \
+                 highest marker slot with values {max_markers_present_in_rows})",
+                axis_n.map_or_else(|| "none".to_string(), |t| t.to_string())
+            ));
+            (0, "0 (line 4 names no markers)".to_string())
+        }
         (Some(t), _) => (t, format!("{t} coordinate triplets in the axis row (line 5)")),
-        (None, k) if k > 0 => (
+        (None, k) => (
             k,
             if axis_row.is_some() {
                 format!("{k} names (axis row is not a consistent X1 Y1 Z1 .. sequence)")
@@ -158,16 +183,6 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Trc, ReadError> {
                 format!("{k} names (no axis row)")
             },
         ),
-        (None, _) => {
-            let h = num_markers_header.unwrap_or(0);
-            let k = h.max(max_markers_present_in_rows);
-            (
-                k,
-                format!(
-                    "{k} = max(header NumMarkers {h}, highest marker slot with values {max_markers_present_in_rows}) (no names)"
-                ),
-            )
-        }
     };
     let cells_needed = n.checked_mul(3).and_then(|c| c.checked_mul(rows.len()));
     let cell_bound = bytes.len().saturating_mul(CELLS_PER_BYTE).saturating_add(CELL_SLACK);
@@ -181,6 +196,14 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Trc, ReadError> {
 
     let labels: Vec<String> =
         (0..n).map(|m| names.get(m).cloned().unwrap_or_else(|| format!("Marker{}", m + 1))).collect();
+    if n > names.len() {
+        warnings.push(format!(
+            "line 4 names {} of {n} markers; markers {}..{n} are called Marker{}..Marker{n}",
+            names.len(),
+            names.len() + 1,
+            names.len() + 1
+        ));
+    }
     let extra_names = names.get(n..).map(|s| s.to_vec()).unwrap_or_default();
 
     let mut points: Vec<Vec<[f64; 3]>> = (0..n).map(|_| Vec::with_capacity(rows.len())).collect();
@@ -292,5 +315,6 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Trc, ReadError> {
         n_frames_inferred,
         n_blank_lines,
         line_endings: line_endings.to_string(),
+        warnings,
     })
 }

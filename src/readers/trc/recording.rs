@@ -107,6 +107,9 @@ pub fn to_recording(trc: &Trc, file: &str, axes: Option<AxisMap>) -> Recording {
     if renamed > 0 {
         ts.provenance.push(format!("{renamed} repeated marker names made unique with _2, _3, ..."));
     }
+    for w in &trc.warnings {
+        ts.provenance.push(format!("warning: {w}"));
+    }
     for (k, v) in &trc.header {
         ts.meta.insert(format!("trc.{k}"), v.clone());
     }
@@ -186,6 +189,9 @@ pub fn to_recording(trc: &Trc, file: &str, axes: Option<AxisMap>) -> Recording {
     }
     if let Some(orig) = trc.header_value("OrigNumFrames") {
         facts.push(("OrigNumFrames".into(), orig.to_string()));
+    }
+    if !trc.warnings.is_empty() {
+        facts.push(("warnings".into(), trc.warnings.join("; ")));
     }
     Recording { format: "TRC".into(), source: file.to_string(), facts, streams: vec![ts] }
 }

@@ -149,9 +149,85 @@ fn repeated_names_become_unique() {
 
 #[test]
 fn huge_header_counts_do_not_allocate() {
+    // Without names the header count is not used (no markers, a warning).
     let f = "PathFileType\t4\n\
         DataRate\tNumMarkers\tUnits\n100\t999999999999\tmm\nFrame#\tTime\n\n1\t0\n2\t0.01\n";
-    assert!(parse(f.as_bytes(), "h.trc").is_err());
+    let t = parse(f.as_bytes(), "h.trc").unwrap();
+    assert_eq!((t.n_markers(), t.points.len(), t.n_rows()), (0, 0, 2));
+    assert!(t.warnings[0].contains("NumMarkers 999999999999"), "{:?}", t.warnings);
+    // A huge axis row is bounded by the input: it is only as long as the line.
+    let axis: String = (1..=2000).map(|k| format!("X{k}\tY{k}\tZ{k}\t")).collect();
+    let f = format!("PathFileType\t4\nDataRate\tUnits\n100\tmm\nFrame#\tTime\tA\n\t\t{axis}\n1\t0\n");
+    let t = parse(f.as_bytes(), "h.trc").unwrap();
+    assert_eq!(t.n_markers(), 2000);
+}
+
+/// An empty name row (line 4 is only `Frame#` and `Time`): no labels, no markers
+/// and no invented `Marker<k>` names, but a warning in the parse result, the
+/// recording's `warnings` fact and its provenance. Rows and times are kept.
+#[test]
+fn empty_label_row_gives_no_labels_and_a_warning() {
+    let f = "PathFileType\t4\t(X/Y/Z)\tu.trc\n\
+        DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\n100\t100\t2\t2\tmm\n\
+        Frame#\tTime\t\t\t\t\t\t\t\n\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\n\
+        1\t0\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t2\t3\t4\t5\t6\n";
+    let t = parse(f.as_bytes(), "u.trc").unwrap();
+    assert!(t.names.is_empty());
+    assert!(t.labels.is_empty(), "invented labels {:?}", t.labels);
+    assert_eq!((t.n_markers(), t.points.len(), t.n_rows()), (0, 0, 2));
+    assert_eq!(t.max_markers_present_in_rows, 2);
+    assert_eq!(t.warnings.len(), 1, "{:?}", t.warnings);
+    assert!(t.warnings[0].starts_with("line 4 names no markers"), "{:?}", t.warnings);
+    assert!(t.warnings[0].contains("NumMarkers 2") && t.warnings[0].contains("axis-row triplets 2"));
+    let rec = to_recording(&t, "u.trc", None);
+    let ts = rec.stream("markers").unwrap();
+    assert!(ts.channels.is_empty(), "{:?}", ts.channels.iter().map(|c| &c.name).collect::<Vec<_>>());
+    assert_eq!(ts.len, 2);
+    assert!(ts.provenance.iter().any(|p| p.starts_with("warning: line 4 names no markers")), "{:?}", ts.provenance);
+    assert!(rec.facts.iter().any(|(k, v)| k == "warnings" && v.contains("line 4 names no markers")), "{:?}", rec.facts);
+    // Names present: no warning.
+    assert!(small().warnings.is_empty(), "{:?}", small().warnings);
+}
+
+/// OpenSim Moco writes the header value row with doubled tabs
+/// (`100.0<TAB><TAB>100.0<TAB><TAB>3...`); OpenSim reads it (whitespace tokens,
+/// empty tokens skipped), so the keys get their values, not `Units "3"`. The data
+/// rows stay positional: the empty cells of row 2 are a missing marker.
+#[test]
+fn header_value_row_with_doubled_tabs_is_read_like_opensim() {
+    let f = "PathFileType\t4\t(X/Y/Z)\tmoco.trc\n\
+        DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n\
+        100.0\t\t100.0\t\t3\t\t2\t\tm\t\t100.0\t\t1\t\t3\n\
+        Frame#\tTime\tA\t\t\tB\n\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\n\
+        1\t0\t1\t2\t3\t4\t5\t6\n2\t0.01\t\t\t\t4\t5\t6\n3\t0.02\t7\t8\t9\t\t\t\n";
+    let t = parse(f.as_bytes(), "moco.trc").unwrap_or_else(|e| panic!("{e}"));
+    let h: Vec<(&str, &str)> = t.header.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+    assert_eq!(
+        h,
+        [
+            ("DataRate", "100.0"),
+            ("CameraRate", "100.0"),
+            ("NumFrames", "3"),
+            ("NumMarkers", "2"),
+            ("Units", "m"),
+            ("OrigDataRate", "100.0"),
+            ("OrigDataStartFrame", "1"),
+            ("OrigNumFrames", "3")
+        ]
+    );
+    assert_eq!((t.data_rate, t.camera_rate, t.num_frames_header, t.num_markers_header), (100.0, Some(100.0), Some(3), Some(2)));
+    assert_eq!((t.units.as_str(), t.unit_scale), ("m", 1.0));
+    assert_eq!(t.labels, ["A", "B"]);
+    assert_eq!(t.points[0][0], [1.0, 2.0, 3.0]);
+    assert!(t.points[0][1].iter().all(|c| c.is_nan()));
+    assert_eq!(t.points[1][1], [4.0, 5.0, 6.0]);
+    assert_eq!(t.points[0][2], [7.0, 8.0, 9.0]);
+    assert!(t.points[1][2].iter().all(|c| c.is_nan()));
+    assert_eq!((t.n_blank_cells, t.n_missing_samples), (6, 2));
+    // A value row with an empty cell (different token counts) pairs by position.
+    let f = "PathFileType\t4\nDataRate\tCameraRate\tUnits\n100\t\tmm\nFrame#\tTime\tA\n\t\tX1\tY1\tZ1\n1\t0\t1\t2\t3\n";
+    let t = parse(f.as_bytes(), "gap.trc").unwrap();
+    assert_eq!((t.header_value("CameraRate"), t.header_value("Units")), (Some(""), Some("mm")));
 }
 
 #[test]
