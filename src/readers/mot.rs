@@ -8,7 +8,9 @@
 //! other lines (the table name on line 1 of a version=1 file, free text such as
 //! "Units are S.I. units") are kept in [`Mot::header_lines`] only.
 //!
-//! Quirks handled: LF/CRLF/CR line ends; cells separated by tabs (cells padded
+//! Quirks handled: header lines with trailing tabs or blanks (trimmed) and
+//! header lines in double quotes (`"nColumns=7"`, `"endheader"`, as in OpenSim's
+//! test resources; the quotes are removed when the header is parsed); LF/CRLF/CR line ends; cells separated by tabs (cells padded
 //! with spaces, as in SIMM-era files, are trimmed) or, when the label line has no
 //! tab, by runs of whitespace; a trailing delimiter; empty lines; NaN tokens in
 //! any case; short rows (missing cells are NaN) and long rows (extra cells
@@ -57,9 +59,11 @@ impl Delimiter {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mot {
     pub kind: MotKind,
-    /// Every line above `endheader` (line ends removed, otherwise as written).
+    /// Every line above `endheader`, as written except for trailing tabs and blanks
+    /// (line ends removed).
     pub header_lines: Vec<String>,
-    /// `key=value` and SIMM `key value` header lines, trimmed, in file order.
+    /// `key=value` and SIMM `key value` header lines, trimmed and unquoted (see
+    /// the module docs), in file order.
     pub header_fields: Vec<(String, String)>,
     /// Table name: the first header line when it is neither `key=value` nor a SIMM
     /// line (version=1 files), or the SIMM `name`.
@@ -122,6 +126,14 @@ fn split_cells(line: &str, d: Delimiter) -> Vec<&str> {
     v
 }
 
+/// A header line as parsed: trimmed, and one pair of surrounding double quotes
+/// removed (OpenSim's own test files have `"nColumns=7"` and `"endheader"` lines,
+/// which OpenSim reads).
+fn header_text(line: &str) -> &str {
+    let t = line.trim();
+    t.strip_prefix('"').and_then(|u| u.strip_suffix('"')).map_or(t, str::trim)
+}
+
 /// Parses a `.mot`/`.sto` table. Time in s; other values as in the file.
 ///
 /// Errors (with the line): no `endheader` line, no column labels after it, or a
@@ -130,14 +142,14 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Mot, ReadError> {
     let (lines, line_endings) = split_lines(bytes);
     let lower = file.to_ascii_lowercase();
     let kind = if lower.ends_with(".sto") { MotKind::Sto } else { MotKind::Mot };
-    let end = lines.iter().position(|l| l.trim().eq_ignore_ascii_case("endheader")).ok_or_else(|| {
+    let end = lines.iter().position(|l| header_text(l).eq_ignore_ascii_case("endheader")).ok_or_else(|| {
         ReadError::new(file, format!("line {}", lines.len() + 1), "no 'endheader' line: not an OpenSim .mot/.sto table")
     })?;
-    let header_lines: Vec<String> = lines.iter().take(end).map(|l| l.to_string()).collect();
+    let header_lines: Vec<String> = lines.iter().take(end).map(|l| l.trim_end().to_string()).collect();
     let mut header_fields = Vec::new();
     let mut name = None;
     for (i, l) in header_lines.iter().enumerate() {
-        let t = l.trim();
+        let t = header_text(l);
         if let Some((k, v)) = t.split_once('=') {
             if !k.trim().is_empty() {
                 header_fields.push((k.trim().to_string(), v.trim().to_string()));
@@ -635,6 +647,43 @@ mod tests {
         assert_eq!((m.n_nan, m.n_nan_tokens, m.n_blank_cells, m.n_absent_cells), (3, 1, 1, 1));
         assert_eq!(m.n_ragged_rows, 1);
         assert_eq!(m.row_field_counts, [4, 3]);
+    }
+
+    /// Header lines with trailing tabs and blanks (as some exporters write them)
+    /// are kept without them; the fields and the table name are unaffected.
+    #[test]
+    fn header_lines_are_trimmed_of_trailing_tabs() {
+        let f = "Coordinates\t\t\nversion=1\t\nnRows=2 \t\nnColumns=2\t\t\ninDegrees=no\t \n\t\n\
+            Units are S.I. units\t\nendheader\t\ntime\tq\n0\t1\n0.01\t2\n";
+        let m = parse(f.as_bytes(), "t.mot").unwrap();
+        assert_eq!(
+            m.header_lines,
+            ["Coordinates", "version=1", "nRows=2", "nColumns=2", "inDegrees=no", "", "Units are S.I. units"]
+        );
+        let fields: Vec<(&str, &str)> = m.header_fields.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+        assert_eq!(fields, [("version", "1"), ("nRows", "2"), ("nColumns", "2"), ("inDegrees", "no")]);
+        assert_eq!((m.name.as_deref(), m.in_degrees), (Some("Coordinates"), Some(false)));
+        assert_eq!(m.data[1], [1.0, 2.0]);
+    }
+
+    /// OpenSim's test resources have header lines in double quotes
+    /// (`"nColumns=7"`, `"endheader"`); OpenSim reads them, so does this reader.
+    #[test]
+    fn quoted_header_lines_are_read_like_opensim() {
+        let f = "\"Coordinates\"\n\"version=1\"\n\"nRows=2\"\n\"nColumns=3\"\n\"inDegrees=yes\"\n\
+            \"endheader\"\ntime\tknee_angle_r\tpelvis_tx\n0\t90\t0.5\n0.01\t45\t0.6\n";
+        let m = parse(f.as_bytes(), "q.sto").unwrap_or_else(|e| panic!("{e}"));
+        let fields: Vec<(&str, &str)> = m.header_fields.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+        assert_eq!(fields, [("version", "1"), ("nRows", "2"), ("nColumns", "3"), ("inDegrees", "yes")]);
+        assert_eq!((m.name.as_deref(), m.in_degrees), (Some("Coordinates"), Some(true)));
+        assert_eq!(m.columns, ["time", "knee_angle_r", "pelvis_tx"]);
+        assert_eq!((m.label_line, m.n_rows()), (7, 2));
+        let rec = to_recording(&m, "q.sto");
+        let ts = rec.stream("table").unwrap();
+        assert!((scalars(ts, "knee_angle_r")[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+        // A lone quote is not a pair: the line is kept as written.
+        assert_eq!(header_text("\"endheader"), "\"endheader");
+        assert_eq!(header_text("  \" nRows=2 \"\t"), "nRows=2");
     }
 
     #[test]
