@@ -15,6 +15,114 @@
 use super::{close, f};
 use propel::readers::c3d::{C3d, C3dHeader, parse, parse_header};
 use serde_json::Value;
+use std::path::Path;
+
+/// The C3D fields [`check`] compares (see `super::unknown_fields`).
+pub const FIELDS: &[&str] = &[
+    "header",
+    "header.parameter_block",
+    "header.magic",
+    "header.processor",
+    "header.processor_byte",
+    "header.point_count",
+    "header.analog_words_per_frame",
+    "header.first_frame",
+    "header.last_frame",
+    "header.max_interpolation_gap",
+    "header.scale",
+    "header.data_start_block",
+    "header.analog_samples_per_frame",
+    "header.frame_rate",
+    "header.label_range_key_12345",
+    "header.event_label_key_12345",
+    "header.event_count",
+    "header.events",
+    "header.events[].label",
+    "header.events[].time",
+    "header.events[].display",
+    "header_error",
+    "twin_check",
+    "twin_check.twin",
+    "twin_check.same_shape",
+    "twin_check.valid_mask_equal",
+    "twin_check.labels_equal",
+    "twin_check.point_xyz_max_abs_diff",
+    "twin_check.residual_max_abs_diff",
+    "twin_check.analog_max_abs_diff",
+    "expected.processor",
+    "expected.storage",
+    "expected.point_scale",
+    "expected.points",
+    "expected.points.count",
+    "expected.points.labels",
+    "expected.points.rate",
+    "expected.points.units",
+    "expected.points.frames",
+    "expected.points.first_frame",
+    "expected.points.last_frame",
+    "expected.analog",
+    "expected.analog.count",
+    "expected.analog.labels",
+    "expected.analog.rate",
+    "expected.analog.samples_per_channel",
+    "expected.analog.samples_per_frame",
+    "expected.analog.gen_scale",
+    "expected.point_counts",
+    "expected.point_counts.n_samples",
+    "expected.point_counts.n_residual_negative",
+    "expected.point_counts.n_nonfinite_with_nonneg_residual",
+    "expected.point_counts.n_valid",
+    "expected.point_counts.sum_valid_xyz",
+    "expected.point_samples",
+    "expected.point_samples[].point_index",
+    "expected.point_samples[].frame_index",
+    "expected.point_samples[].label",
+    "expected.point_samples[].valid",
+    "expected.point_samples[].xyz",
+    "expected.point_samples[].residual",
+    "expected.point_samples[].note",
+    "expected.analog_samples",
+    "expected.analog_samples[].channel_index",
+    "expected.analog_samples[].sample_index",
+    "expected.analog_samples[].label",
+    "expected.analog_samples[].value",
+    "expected.analog_channel_sums",
+    "expected.events",
+    "expected.events[].label",
+    "expected.events[].context",
+    "expected.events[].time",
+    "expected.header_events",
+    "expected.header_events[].label",
+    "expected.header_events[].time",
+    "expected.header_events[].display",
+    "expected.force_platform",
+    "expected.force_platform.USED",
+    "expected.force_platform.TYPE",
+    "expected.force_platform.CHANNEL_shape",
+    "expected.force_platform.CHANNEL",
+    "expected.force_platform.ORIGIN_plate1",
+    "expected.force_platform.CORNERS_plate1",
+    "expected.force_platform.has_CAL_MATRIX",
+    "expected.parameter_groups",
+    "third_party",
+    "third_party.anchors",
+    "third_party.anchors[].kind",
+    "third_party.anchors[].path",
+    "third_party.anchors[].value",
+    "third_party.anchors[].tol",
+    "third_party.anchors[].point",
+    "third_party.anchors[].frame",
+    "third_party.anchors[].axis",
+    "third_party.anchors[].channel",
+    "third_party.anchors[].sample",
+    "third_party.anchors[].index",
+    "third_party.anchors[].label",
+    "third_party.anchors[].time",
+];
+
+/// The only `point_samples[].note` expected.json writes: the sample is the first
+/// valid frame of point 0 (checked as such).
+const NOTE_FIRST_VALID: &str = "first valid frame of point 0";
 
 const XYZ_ABS: f64 = 2e-4;
 const XYZ_REL: f64 = 1e-6;
@@ -66,9 +174,10 @@ fn cmp_list(out: &mut Vec<String>, what: &str, mine: &[f64], exp: &[f64], abs: f
 /// Compares the decoded 512-byte header with `entry["header"]`.
 fn check_header(out: &mut Vec<String>, h: &C3dHeader, processor: &str, exp: &Value) {
     let n = |k: &str| exp[k].as_u64().unwrap_or(u64::MAX);
-    let pairs: [(&str, u64); 9] = [
+    let pairs: [(&str, u64); 10] = [
         ("parameter_block", u64::from(h.parameter_block)),
         ("magic", u64::from(h.magic)),
+        ("processor_byte", u64::from(h.processor_byte)),
         ("point_count", u64::from(h.point_count)),
         ("analog_words_per_frame", u64::from(h.analog_words_per_frame)),
         ("first_frame", u64::from(h.first_frame)),
@@ -116,8 +225,9 @@ fn check_header_events(out: &mut Vec<String>, what: &str, h: &C3dHeader, exp: &V
     }
 }
 
-/// Checks one corpus entry; returns the mismatches (empty = pass).
-pub fn check(bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec<String> {
+/// Checks one corpus entry; returns the mismatches (empty = pass). `dir` is the
+/// corpus folder (for the Intel twin of a MIPS file).
+pub fn check(dir: &Path, bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec<String> {
     let mut out = Vec::new();
     let header_exp = &entry["header"];
     if !header_exp.is_null() {
@@ -125,6 +235,12 @@ pub fn check(bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec
             Ok((h, p)) => check_header(&mut out, &h, p.as_str(), header_exp),
             Err(e) => out.push(format!("header expected but parse_header failed: {e}")),
         }
+    }
+    // The generator could not decode the header: neither may the reader.
+    if let Some(why) = entry["header_error"].as_str()
+        && let Ok((h, _)) = parse_header(bytes, name)
+    {
+        out.push(format!("header_error {why:?} expected, but parse_header read {} points", h.point_count));
     }
     let parsed = parse(bytes, name);
     if expect_error {
@@ -157,7 +273,136 @@ pub fn check(bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec
         }
     };
     check_parsed(&mut out, &c, exp);
+    check_anchors(&mut out, &c, &entry["third_party"]["anchors"]);
+    if !entry["twin_check"].is_null() {
+        check_twin(&mut out, dir, &c, &entry["twin_check"]);
+    }
     out
+}
+
+/// BTK test-suite assertions stored with the entry, against the reader.
+fn check_anchors(out: &mut Vec<String>, c: &C3d, anchors: &Value) {
+    let ix = |a: &Value, k: &str| a[k].as_u64().map_or(usize::MAX, |v| v as usize);
+    for a in anchors.as_array().map(Vec::as_slice).unwrap_or_default() {
+        let tol = f(&a["tol"]).max(0.0);
+        let what = format!("anchor {a}");
+        let num = |out: &mut Vec<String>, got: Option<f64>| match got {
+            Some(g) if close(g, f(&a["value"]), tol, 0.0) => {}
+            g => out.push(format!("{what}: got {g:?}")),
+        };
+        let text = |out: &mut Vec<String>, got: Option<&String>| {
+            if got.map(String::as_str) != a["value"].as_str() {
+                out.push(format!("{what}: got {got:?}"));
+            }
+        };
+        match a["kind"].as_str().unwrap_or_default() {
+            "field" => {
+                let got = match a["path"].as_str().unwrap_or_default() {
+                    "points.rate" => c.point_rate,
+                    "points.count" => c.point_count() as f64,
+                    "points.frames" => c.frames_stored as f64,
+                    "analog.rate" => c.analog_rate,
+                    "analog.count" => c.analog_count() as f64,
+                    "analog.samples_per_channel" => c.analog_samples_per_channel() as f64,
+                    "header.max_interpolation_gap" => f64::from(c.header.max_interpolation_gap),
+                    other => {
+                        out.push(format!("anchor field {other:?} not known to the checker"));
+                        continue;
+                    }
+                };
+                num(out, Some(got));
+            }
+            "fp" => {
+                let Some(fp) = &c.force_platforms else {
+                    out.push(format!("{what}: no FORCE_PLATFORM group"));
+                    continue;
+                };
+                let ints = |v: &[i32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<f64>>();
+                match a["path"].as_str().unwrap_or_default() {
+                    "TYPE" => cmp_list(out, &what, &ints(&fp.types), &num_list(&a["value"]), tol, 0.0),
+                    "CHANNEL" => cmp_list(out, &what, &ints(&fp.channel), &num_list(&a["value"]), tol, 0.0),
+                    "ORIGIN_plate1" => {
+                        let o: Vec<f64> = fp.origin.iter().take(3).copied().collect();
+                        cmp_list(out, &what, &o, &num_list(&a["value"]), tol, 0.0);
+                    }
+                    "has_CAL_MATRIX" if a["value"].as_bool() != Some(fp.has_cal_matrix) => {
+                        out.push(format!("{what}: got {}", fp.has_cal_matrix));
+                    }
+                    "has_CAL_MATRIX" => {}
+                    other => out.push(format!("anchor fp {other:?} not known to the checker")),
+                }
+            }
+            "label" => text(out, c.point_labels.get(ix(a, "point"))),
+            "analog_label" => text(out, c.analog_labels.get(ix(a, "channel"))),
+            "point" => {
+                let got = c.points.get(ix(a, "point")).and_then(|t| t.xyz.get(ix(a, "frame")));
+                num(out, got.and_then(|p| p.get(ix(a, "axis")).copied()));
+            }
+            "residual" => {
+                let got = c.points.get(ix(a, "point")).and_then(|t| t.residual.get(ix(a, "frame")));
+                num(out, got.map(|&r| f64::from(r)));
+            }
+            "analog" => num(out, c.analog.get(ix(a, "channel")).and_then(|ch| ch.get(ix(a, "sample"))).copied()),
+            "header_event" => match c.header.events.get(ix(a, "index")) {
+                Some(e) if a["label"].as_str() == Some(e.label.as_str()) && close(e.time_s, f(&a["time"]), tol, 0.0) => {}
+                e => out.push(format!("{what}: got {e:?}")),
+            },
+            other => out.push(format!("anchor kind {other:?} not known to the checker")),
+        }
+    }
+}
+
+/// A MIPS file against its Intel twin: the generator found them identical
+/// (`same_shape`, `valid_mask_equal`, `labels_equal`, max differences), so the
+/// reader must find the same.
+fn check_twin(out: &mut Vec<String>, dir: &Path, c: &C3d, exp: &Value) {
+    let rel = exp["twin"].as_str().unwrap_or_default();
+    let path = dir.join(rel);
+    let twin = match std::fs::read(&path).map_err(|e| e.to_string()).and_then(|b| {
+        parse(&b, &path.display().to_string()).map_err(|e| e.to_string())
+    }) {
+        Ok(t) => t,
+        Err(e) => {
+            out.push(format!("twin_check: cannot read twin {rel}: {e}"));
+            return;
+        }
+    };
+    let same_shape = c.point_count() == twin.point_count()
+        && c.frames_stored == twin.frames_stored
+        && c.analog_count() == twin.analog_count()
+        && c.analog_samples_per_channel() == twin.analog_samples_per_channel();
+    let valid_mask_equal = same_shape
+        && c.points.iter().zip(&twin.points).all(|(a, b)| (0..a.xyz.len()).all(|i| a.valid(i) == b.valid(i)));
+    let labels_equal = c.point_labels == twin.point_labels && c.analog_labels == twin.analog_labels;
+    for (key, got) in
+        [("same_shape", same_shape), ("valid_mask_equal", valid_mask_equal), ("labels_equal", labels_equal)]
+    {
+        if exp[key].as_bool() != Some(got) {
+            out.push(format!("twin_check.{key}: got {got}, expected {} (twin {rel})", exp[key]));
+        }
+    }
+    if !same_shape {
+        return;
+    }
+    let max_diff = |pairs: &mut dyn Iterator<Item = (f64, f64)>| {
+        pairs.filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
+    };
+    let xyz = max_diff(&mut c.points.iter().zip(&twin.points).flat_map(|(a, b)| {
+        a.xyz.iter().zip(&b.xyz).flat_map(|(p, q)| p.iter().copied().zip(q.iter().copied()))
+    }));
+    let res = max_diff(&mut c.points.iter().zip(&twin.points).flat_map(|(a, b)| {
+        a.residual.iter().zip(&b.residual).map(|(&p, &q)| (f64::from(p), f64::from(q)))
+    }));
+    let analog = max_diff(
+        &mut c.analog.iter().zip(&twin.analog).flat_map(|(a, b)| a.iter().copied().zip(b.iter().copied())),
+    );
+    for (key, got) in
+        [("point_xyz_max_abs_diff", xyz), ("residual_max_abs_diff", res), ("analog_max_abs_diff", analog)]
+    {
+        if !(got <= f(&exp[key]) + 1e-12) {
+            out.push(format!("twin_check.{key}: got {got}, expected at most {} (twin {rel})", exp[key]));
+        }
+    }
 }
 
 fn check_parsed(out: &mut Vec<String>, c: &C3d, exp: &Value) {
@@ -259,6 +504,16 @@ fn check_point_data(out: &mut Vec<String>, c: &C3d, exp: &Value) {
             && c.point_labels.get(pi).map(String::as_str) != Some(l)
         {
             out.push(format!("{what}: label {:?}, expected {l:?}", c.point_labels.get(pi)));
+        }
+        match s["note"].as_str() {
+            None => {}
+            Some(NOTE_FIRST_VALID) => {
+                let first = (0..t.xyz.len()).find(|&i| t.valid(i));
+                if pi != 0 || first != Some(fi) {
+                    out.push(format!("{what}: noted as the first valid frame of point 0, which is {first:?}"));
+                }
+            }
+            Some(other) => out.push(format!("{what}: note {other:?} not known to the checker")),
         }
         let valid = t.valid(fi);
         if s["valid"].as_bool() != Some(valid) {
@@ -366,5 +621,23 @@ fn check_force_platform(out: &mut Vec<String>, c: &C3d, exp: &Value) {
             "force_platform.has_CAL_MATRIX: got {}, expected {}",
             fp.has_cal_matrix, exp["has_CAL_MATRIX"]
         ));
+    }
+    // The reported matrix: all values of the stored dimensions, and a 6 x 6 block
+    // for each type-4 plate (the corpus gives presence only, not values).
+    let n: usize = fp.cal_matrix_dims.iter().product();
+    if (fp.has_cal_matrix && n != fp.cal_matrix.len()) || (!fp.has_cal_matrix && !fp.cal_matrix.is_empty()) {
+        out.push(format!(
+            "force_platform CAL_MATRIX: {} values for dims {:?} (present: {})",
+            fp.cal_matrix.len(),
+            fp.cal_matrix_dims,
+            fp.has_cal_matrix
+        ));
+    }
+    if fp.has_cal_matrix {
+        for (i, _) in fp.types.iter().enumerate().take(fp.used).filter(|(_, t)| **t == 4) {
+            if fp.cal_matrix_of(i).map(<[f64]>::len) != Some(36) || fp.cal_matrix_dims.get(..2) != Some(&[6usize, 6][..]) {
+                out.push(format!("force_platform CAL_MATRIX: type-4 plate {} has no 6 x 6 block", i + 1));
+            }
+        }
     }
 }

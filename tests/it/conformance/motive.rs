@@ -6,6 +6,50 @@ use super::{close, f};
 use propel::readers::motive;
 use serde_json::Value;
 
+/// The Motive fields [`check`] compares (see `super::unknown_fields`).
+pub const FIELDS: &[&str] = &[
+    "expected.metadata",
+    "expected.header_rows",
+    "expected.n_header_lines",
+    "expected.n_columns",
+    "expected.n_data_rows",
+    "expected.n_blank_cells",
+    "expected.line_endings",
+    "expected.row_field_counts",
+    "expected.axis_row",
+    "expected.groups_distinct",
+    "expected.first_frame",
+    "expected.last_frame",
+    "expected.first_time",
+    "expected.last_time",
+    "expected.assets",
+    "expected.assets[].type",
+    "expected.assets[].name",
+    "expected.assets[].first_column",
+    "expected.assets[].n_columns",
+    "expected.assets[].n_present_rows",
+    "expected.assets[].first_present",
+    "expected.assets[].first_present.row_index",
+    "expected.assets[].first_present.frame",
+    "expected.assets[].first_present.time",
+    "expected.assets[].first_present.values",
+    "expected.samples",
+    "expected.samples[].column_index",
+    "expected.samples[].row_index",
+    "expected.samples[].type",
+    "expected.samples[].name",
+    "expected.samples[].group",
+    "expected.samples[].axis",
+    "expected.samples[].frame",
+    "expected.samples[].time",
+    "expected.samples[].value",
+    "expected.column_sums",
+];
+
+/// How expected.json names the two unlabelled header rows in `header_rows`.
+const GROUP_ROW: &str = "(group row)";
+const AXIS_ROW: &str = "Frame/axis row";
+
 /// Same decimal text parsed twice: equal to 1e-9 relative.
 fn same_value(a: f64, b: f64) -> bool {
     close(a, b, 1e-12, 1e-9)
@@ -84,6 +128,24 @@ pub fn check(bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec
                 p.push(format!("axis_row[{i}]: got {g:?}, expected {w}"));
             }
         }
+    }
+    // Header rows: the labelled rows (Type, Name, ID, ...) the reader names, then
+    // the group row and the axis row, which expected.json writes as placeholders.
+    // expected.json lists the labelled rows sorted (ID, Name, Type; the file has
+    // Type, Name, ID), so they are compared as a set.
+    match exp["header_rows"].as_array() {
+        Some(rows) => {
+            let mut want: Vec<&str> = rows.iter().map(|v| v.as_str().unwrap_or("?")).collect();
+            let mut got: Vec<&str> = m.header_rows.iter().map(String::as_str).collect();
+            let labelled = want.len().saturating_sub(2);
+            want[..labelled].sort_unstable();
+            got.sort_unstable();
+            got.extend([GROUP_ROW, AXIS_ROW]);
+            if got != want {
+                p.push(format!("header_rows: got {got:?}, expected {want:?}"));
+            }
+        }
+        None => p.push(format!("header_rows: expected a list, got {}", exp["header_rows"])),
     }
     if let Some(gs) = exp["groups_distinct"].as_array() {
         let mut got: Vec<&str> = Vec::new();
@@ -176,6 +238,14 @@ pub fn check(bytes: &[u8], name: &str, entry: &Value, expect_error: bool) -> Vec
             && n != a.name
         {
             p.push(format!("{what}: asset {:?}, expected {n:?}", a.name));
+        }
+        if let Some(t) = s["type"].as_str()
+            && t != a.type_name
+        {
+            p.push(format!("{what}: asset type {:?}, expected {t:?}", a.type_name));
+        }
+        if !s["time"].is_null() {
+            check_value(&mut p, &format!("{what} time"), m.times.get(ri).copied().unwrap_or(f64::NAN), &s["time"]);
         }
         if let Some(g) = s["group"].as_str()
             && g != c.group

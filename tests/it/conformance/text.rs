@@ -8,6 +8,72 @@ use propel::readers::{mot, trc};
 use propel::series::{ChannelKind, Samples};
 use serde_json::Value;
 
+/// The TRC fields [`check_trc`] compares (see `super::unknown_fields`).
+pub const TRC_FIELDS: &[&str] = &[
+    "expected.line_endings",
+    "expected.path_file_type_line",
+    "expected.header",
+    "expected.marker_labels",
+    "expected.label_row_field_count",
+    "expected.axis_row_first",
+    "expected.n_markers_header",
+    "expected.n_markers_labels",
+    "expected.max_markers_present_in_rows",
+    "expected.n_rows",
+    "expected.n_frames_header",
+    "expected.first_frame",
+    "expected.last_frame",
+    "expected.first_time",
+    "expected.last_time",
+    "expected.data_rate",
+    "expected.units",
+    "expected.n_missing_marker_samples",
+    "expected.n_nan_tokens",
+    "expected.n_blank_cells",
+    "expected.n_ragged_rows",
+    "expected.max_fields_per_row",
+    "expected.unparseable_tokens",
+    "expected.samples",
+    "expected.samples[].marker_index",
+    "expected.samples[].row_index",
+    "expected.samples[].label",
+    "expected.samples[].frame",
+    "expected.samples[].time",
+    "expected.samples[].xyz",
+    "expected.sum_present_xyz",
+    "third_party",
+    "third_party.anchors",
+    "third_party.anchors[].kind",
+    "third_party.anchors[].path",
+    "third_party.anchors[].value",
+    "third_party.anchors[].tol",
+    "third_party.anchors[].marker",
+    "third_party.anchors[].row",
+    "third_party.anchors[].axis",
+];
+
+/// The MOT/STO fields [`check_mot`] compares.
+pub const MOT_FIELDS: &[&str] = &[
+    "expected.line_endings",
+    "expected.header_lines",
+    "expected.header_fields",
+    "expected.delimiter",
+    "expected.columns",
+    "expected.n_columns",
+    "expected.n_rows",
+    "expected.row_field_counts",
+    "expected.first_time",
+    "expected.last_time",
+    "expected.n_nan",
+    "expected.samples",
+    "expected.samples[].column_index",
+    "expected.samples[].row_index",
+    "expected.samples[].column",
+    "expected.samples[].time",
+    "expected.samples[].value",
+    "expected.column_sums",
+];
+
 /// Decimal text parsed to f64 on both sides: relative 1e-9.
 fn same(a: f64, b: f64) -> bool {
     close(a, b, 1e-12, 1e-9)
@@ -127,8 +193,18 @@ pub fn check_trc(bytes: &[u8], name: &str, entry: &serde_json::Value, expect_err
     o.count("n_blank_cells", t.n_blank_cells, &x["n_blank_cells"]);
     o.count("n_ragged_rows", t.n_ragged_rows, &x["n_ragged_rows"]);
     o.count("max_fields_per_row", t.max_fields_per_row, &x["max_fields_per_row"]);
-    if let Some(want) = x["unparseable_tokens"].as_array() {
-        o.count("unparseable tokens", t.n_unparseable, &Value::from(want.len()));
+    match x["unparseable_tokens"].as_array() {
+        Some(want) => {
+            o.count("unparseable tokens", t.n_unparseable, &Value::from(want.len()));
+            // The reader quotes the first few (`line L cell C: "tok"`).
+            for w in want.iter().take(t.unparseable_examples.len()) {
+                let tok = format!("{:?}", w.as_str().unwrap_or_default().trim());
+                if !t.unparseable_examples.iter().any(|e| e.ends_with(&tok)) {
+                    o.0.push(format!("unparseable token {tok} not among {:?}", t.unparseable_examples));
+                }
+            }
+        }
+        None => o.0.push(format!("unparseable_tokens: expected a list, got {}", x["unparseable_tokens"])),
     }
 
     let sample_of = |m: usize, r: usize| t.points.get(m).and_then(|p| p.get(r)).copied();
