@@ -340,7 +340,12 @@ fn cal_matrix_text(f: &super::ForcePlatformInfo) -> String {
     let mut plate = 0;
     while let Some(m) = f.cal_matrix_of(plate) {
         let text: Vec<String> = (0..rows)
-            .map(|r| (0..cols).map(|c| m.get(c * rows + r).map_or(String::new(), f64::to_string)).collect::<Vec<_>>().join(" "))
+            .map(|r| {
+                (0..cols)
+                    .map(|c| m.get(c * rows + r).map_or(String::new(), f64::to_string))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
             .collect();
         s.push_str(&format!("; plate {}: [{}]", plate + 1, text.join("; ")));
         plate += 1;

@@ -287,10 +287,8 @@ fn kineticstoolkit_racing_file() {
 fn unknown_processor_byte_is_read_as_intel_with_a_warning() {
     let mut spec = C3dWriteSpec::new(vec!["A".into(), "B".into()], 100.0, 3);
     spec.point_units = "m".into();
-    let pts: Vec<Vec<[f64; 3]>> = vec![
-        (0..3).map(|i| [i as f64, 0.5, -0.25]).collect(),
-        (0..3).map(|i| [0.0, 1.0, i as f64 * 0.125]).collect(),
-    ];
+    let pts: Vec<Vec<[f64; 3]>> =
+        vec![(0..3).map(|i| [i as f64, 0.5, -0.25]).collect(), (0..3).map(|i| [0.0, 1.0, i as f64 * 0.125]).collect()];
     let intel = write_c3d(&spec, &pts, &[]).unwrap();
     assert_eq!(intel[512 + 3], 84);
     let want = parse(&intel, "w.c3d").unwrap();

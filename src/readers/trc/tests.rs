@@ -215,7 +215,10 @@ fn header_value_row_with_doubled_tabs_is_read_like_opensim() {
             ("OrigNumFrames", "3")
         ]
     );
-    assert_eq!((t.data_rate, t.camera_rate, t.num_frames_header, t.num_markers_header), (100.0, Some(100.0), Some(3), Some(2)));
+    assert_eq!(
+        (t.data_rate, t.camera_rate, t.num_frames_header, t.num_markers_header),
+        (100.0, Some(100.0), Some(3), Some(2))
+    );
     assert_eq!((t.units.as_str(), t.unit_scale), ("m", 1.0));
     assert_eq!(t.labels, ["A", "B"]);
     assert_eq!(t.points[0][0], [1.0, 2.0, 3.0]);

@@ -344,7 +344,8 @@ fn check_anchors(out: &mut Vec<String>, c: &C3d, anchors: &Value) {
             }
             "analog" => num(out, c.analog.get(ix(a, "channel")).and_then(|ch| ch.get(ix(a, "sample"))).copied()),
             "header_event" => match c.header.events.get(ix(a, "index")) {
-                Some(e) if a["label"].as_str() == Some(e.label.as_str()) && close(e.time_s, f(&a["time"]), tol, 0.0) => {}
+                Some(e)
+                    if a["label"].as_str() == Some(e.label.as_str()) && close(e.time_s, f(&a["time"]), tol, 0.0) => {}
                 e => out.push(format!("{what}: got {e:?}")),
             },
             other => out.push(format!("anchor kind {other:?} not known to the checker")),
@@ -358,9 +359,10 @@ fn check_anchors(out: &mut Vec<String>, c: &C3d, anchors: &Value) {
 fn check_twin(out: &mut Vec<String>, dir: &Path, c: &C3d, exp: &Value) {
     let rel = exp["twin"].as_str().unwrap_or_default();
     let path = dir.join(rel);
-    let twin = match std::fs::read(&path).map_err(|e| e.to_string()).and_then(|b| {
-        parse(&b, &path.display().to_string()).map_err(|e| e.to_string())
-    }) {
+    let twin = match std::fs::read(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|b| parse(&b, &path.display().to_string()).map_err(|e| e.to_string()))
+    {
         Ok(t) => t,
         Err(e) => {
             out.push(format!("twin_check: cannot read twin {rel}: {e}"));
@@ -387,19 +389,24 @@ fn check_twin(out: &mut Vec<String>, dir: &Path, c: &C3d, exp: &Value) {
     let max_diff = |pairs: &mut dyn Iterator<Item = (f64, f64)>| {
         pairs.filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
     };
-    let xyz = max_diff(&mut c.points.iter().zip(&twin.points).flat_map(|(a, b)| {
-        a.xyz.iter().zip(&b.xyz).flat_map(|(p, q)| p.iter().copied().zip(q.iter().copied()))
-    }));
-    let res = max_diff(&mut c.points.iter().zip(&twin.points).flat_map(|(a, b)| {
-        a.residual.iter().zip(&b.residual).map(|(&p, &q)| (f64::from(p), f64::from(q)))
-    }));
-    let analog = max_diff(
-        &mut c.analog.iter().zip(&twin.analog).flat_map(|(a, b)| a.iter().copied().zip(b.iter().copied())),
+    let xyz =
+        max_diff(
+            &mut c.points.iter().zip(&twin.points).flat_map(|(a, b)| {
+                a.xyz.iter().zip(&b.xyz).flat_map(|(p, q)| p.iter().copied().zip(q.iter().copied()))
+            }),
+        );
+    let res = max_diff(
+        &mut c
+            .points
+            .iter()
+            .zip(&twin.points)
+            .flat_map(|(a, b)| a.residual.iter().zip(&b.residual).map(|(&p, &q)| (f64::from(p), f64::from(q)))),
     );
-    for (key, got) in
-        [("point_xyz_max_abs_diff", xyz), ("residual_max_abs_diff", res), ("analog_max_abs_diff", analog)]
+    let analog =
+        max_diff(&mut c.analog.iter().zip(&twin.analog).flat_map(|(a, b)| a.iter().copied().zip(b.iter().copied())));
+    for (key, got) in [("point_xyz_max_abs_diff", xyz), ("residual_max_abs_diff", res), ("analog_max_abs_diff", analog)]
     {
-        if !(got <= f(&exp[key]) + 1e-12) {
+        if got.is_nan() || got > f(&exp[key]) + 1e-12 {
             out.push(format!("twin_check.{key}: got {got}, expected at most {} (twin {rel})", exp[key]));
         }
     }
@@ -635,7 +642,9 @@ fn check_force_platform(out: &mut Vec<String>, c: &C3d, exp: &Value) {
     }
     if fp.has_cal_matrix {
         for (i, _) in fp.types.iter().enumerate().take(fp.used).filter(|(_, t)| **t == 4) {
-            if fp.cal_matrix_of(i).map(<[f64]>::len) != Some(36) || fp.cal_matrix_dims.get(..2) != Some(&[6usize, 6][..]) {
+            if fp.cal_matrix_of(i).map(<[f64]>::len) != Some(36)
+                || fp.cal_matrix_dims.get(..2) != Some(&[6usize, 6][..])
+            {
                 out.push(format!("force_platform CAL_MATRIX: type-4 plate {} has no 6 x 6 block", i + 1));
             }
         }
