@@ -308,9 +308,10 @@ impl Config {
     }
 
     fn validate(&self, text: &str) -> Result<(), ConfigError> {
-        let err = |key: String, needle: &str, message: String| ConfigError::Invalid {
+        // The line of the key itself, in its own table (this subject's, this trial's).
+        let err = |key: String, message: String| ConfigError::Invalid {
             path: self.path.display().to_string(),
-            line: line_of(text, needle),
+            line: line_of_key(text, &key),
             key,
             message,
         };
@@ -322,7 +323,6 @@ impl Config {
                 if !known.contains(name) {
                     return Err(err(
                         format!("{key}.{name}"),
-                        name,
                         format!(
                             "{name} is not a model marker (keys are the model's names: IJ, PX, C7, T8, RAC, RLE, RME, \
                              RRS, RUS, RM2, RM3, RM5, RUA1..3, RFA1..3 and the L.. ones, or a [model.clusters] marker)"
@@ -330,7 +330,7 @@ impl Config {
                     ));
                 }
                 if label.is_empty() {
-                    return Err(err(format!("{key}.{name}"), name, "the recording label is empty".into()));
+                    return Err(err(format!("{key}.{name}"), "the recording label is empty".into()));
                 }
             }
             Ok(())
@@ -339,19 +339,14 @@ impl Config {
         let mut ids = std::collections::BTreeSet::new();
         for (i, s) in self.subjects.iter().enumerate() {
             let k = |f: &str| format!("subject[{i}].{f}");
-            let id_needle = format!("\"{}\"", s.id);
             if s.id.is_empty() || !s.id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-                return Err(err(k("id"), &id_needle, "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
+                return Err(err(k("id"), "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
             }
             if s.id == "group" {
-                return Err(err(
-                    k("id"),
-                    &id_needle,
-                    "\"group\" is reserved (derived/group holds the group tables)".into(),
-                ));
+                return Err(err(k("id"), "\"group\" is reserved (derived/group holds the group tables)".into()));
             }
             if !ids.insert(s.id.clone()) {
-                return Err(err(k("id"), &id_needle, format!("subject id {:?} appears twice", s.id)));
+                return Err(err(k("id"), format!("subject id {:?} appears twice", s.id)));
             }
             for (name, v, lo, hi) in [
                 ("height_m", s.height_m, 0.5, 2.5),
@@ -359,33 +354,24 @@ impl Config {
                 ("handle_distance_m", s.handle_distance_m, 0.05, 1.5),
             ] {
                 if !(v >= lo && v <= hi) {
-                    return Err(err(
-                        k(name),
-                        name,
-                        format!("{v} is outside the plausible range {lo}..{hi} (SI units)"),
-                    ));
+                    return Err(err(k(name), format!("{v} is outside the plausible range {lo}..{hi} (SI units)")));
                 }
             }
             let mut names = std::collections::BTreeSet::new();
             for (j, t) in s.trials.iter().enumerate() {
                 let tk = |f: &str| format!("subject[{i}].trial[{j}].{f}");
-                let tn = format!("\"{}\"", t.name);
                 if t.name.is_empty() || !t.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-                    return Err(err(tk("name"), &tn, "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
+                    return Err(err(tk("name"), "must be non-empty and use only A-Z a-z 0-9 _ -".into()));
                 }
                 if !names.insert(t.name.clone()) {
-                    return Err(err(tk("name"), &tn, format!("trial {:?} appears twice in subject {}", t.name, s.id)));
+                    return Err(err(tk("name"), format!("trial {:?} appears twice in subject {}", t.name, s.id)));
                 }
                 if t.markers.is_none() && t.forces.is_none() {
-                    return Err(err(tk("markers"), &tn, "a trial needs a marker file, a force file or both".into()));
+                    return Err(err(tk("markers"), "a trial needs a marker file, a force file or both".into()));
                 }
                 check_labels(&tk("marker_labels"), &t.marker_labels)?;
                 if t.sync_offset_s.is_some() && t.sync_event.is_some() {
-                    return Err(err(
-                        tk("sync_event"),
-                        "sync_event",
-                        "give sync_offset_s or sync_event, not both".into(),
-                    ));
+                    return Err(err(tk("sync_event"), "give sync_offset_s or sync_event, not both".into()));
                 }
             }
         }
@@ -405,7 +391,7 @@ impl Config {
         }
         self.check_calibration(text)?;
         if self.ingest.smartwheel_rate_hz.is_nan() || self.ingest.smartwheel_rate_hz <= 0.0 {
-            return Err(err("ingest.smartwheel_rate_hz".into(), "smartwheel_rate_hz", "must be > 0".into()));
+            return Err(err("ingest.smartwheel_rate_hz".into(), "must be > 0".into()));
         }
         Ok(())
     }
@@ -451,45 +437,47 @@ impl Config {
     }
 }
 
-/// 1-based line of the first occurrence of `needle` in `text` (0 if absent).
-fn line_of(text: &str, needle: &str) -> usize {
-    text.find(needle).map(|pos| text[..pos].matches('\n').count() + 1).unwrap_or(0)
-}
-
-/// 1-based line of a dotted key (`cycles.handrim.push_threshold`) in config text: the line of
-/// the key inside its deepest `[table]` header present, else the header's line, else 0.
+/// 1-based line of a key path in config text, looked up in its own table: the key's line when
+/// it is written, else the line of the deepest table on its path that is (its `[table]` header,
+/// the N-th `[[subject]]`, that subject's M-th `[[subject.trial]]`), else 0. Paths are dotted,
+/// an array-of-tables element indexed from 0: `cycles.handrim.push_threshold`,
+/// `subject[2].height_m`, `subject[1].trial[1].sync_event`, `ik.marker_labels.RM5`.
 fn line_of_key(text: &str, key: &str) -> usize {
-    let parts: Vec<&str> = key.split('.').collect();
-    let line_at = |pos: usize| text[..pos].matches('\n').count() + 1;
-    for n in (1..parts.len()).rev() {
-        let header = format!("[{}]", parts[..n].join("."));
-        let Some(h) = text
-            .lines()
-            .scan(0, |off, l| {
-                let start = *off;
-                *off += l.len() + 1;
-                Some((start, l))
-            })
-            .find(|(_, l)| l.trim() == header)
-            .map(|(start, _)| start)
-        else {
-            continue;
+    use toml::de::{DeTable, DeValue};
+    let Ok(doc) = DeTable::parse(text) else { return 0 };
+    let line_at = |pos: usize| text[..pos.min(text.len())].matches('\n').count() + 1;
+    let segments: Vec<&str> = key.split('.').collect();
+    let mut table: &DeTable = doc.get_ref();
+    // Start of the deepest table found so far (its header, or its key in a dotted or inline form).
+    let mut deepest: Option<usize> = None;
+    for (n, seg) in segments.iter().enumerate() {
+        let (name, index) = match seg.strip_suffix(']').and_then(|s| s.split_once('[')) {
+            Some((name, i)) => match i.parse::<usize>() {
+                Ok(i) => (name, Some(i)),
+                Err(_) => (*seg, None),
+            },
+            None => (*seg, None),
         };
-        let body_start = h + header.len();
-        let body_end = text[body_start..].find("\n[").map_or(text.len(), |e| body_start + e);
-        let mut off = body_start;
-        for l in text[body_start..body_end].split_inclusive('\n') {
-            let t = l.trim_start();
-            if let Some(rest) = t.strip_prefix(parts[n])
-                && rest.trim_start().starts_with('=')
-            {
-                return line_at(off + (l.len() - t.len()));
-            }
-            off += l.len();
+        let Some((k, v)) = table.get_key_value(name) else { break };
+        let (start, value) = match index {
+            None => (k.span().start, v),
+            Some(i) => match v.get_ref().get(i) {
+                Some(e) => (e.span().start, e),
+                None => break,
+            },
+        };
+        if n + 1 == segments.len() {
+            return line_at(start);
         }
-        return line_at(h);
+        match value.get_ref() {
+            DeValue::Table(t) => {
+                deepest = Some(start);
+                table = t;
+            }
+            _ => break,
+        }
     }
-    0
+    deepest.map_or(0, line_at)
 }
 
 #[cfg(test)]
@@ -555,6 +543,69 @@ handle_distance_m = 0.375
         let bad = OK.replace("height_m = 1.71", "height_m = 171");
         let e = parse(&bad).unwrap_err().to_string();
         assert!(e.contains("subject[0].height_m") && e.contains("line 8"), "{e}");
+    }
+
+    /// Three subjects with two trials each, every key written in each of them.
+    fn three_subjects() -> String {
+        let mut t = String::from("[preprocess]\nmarker_cutoff_hz = 8.0\n");
+        for s in 1..=3 {
+            t += &format!(
+                "\n[[subject]]\nid = \"S0{s}\"\nsex = \"female\"\nheight_m = 1.6{s}\nmass_kg = 6{s}.0\n\
+                 handle_distance_m = 0.375\n"
+            );
+            for k in 1..=2 {
+                t += &format!(
+                    "\n  [[subject.trial]]\n  name = \"p{k}\"\n  kind = \"propulsion\"\n  interface = \"lever\"\n  \
+                     markers = \"raw/S0{s}/p{k}.c3d\"\n  sync_event = \"sync\"\n"
+                );
+            }
+        }
+        t
+    }
+
+    /// The 1-based line of the `nth` (from 1) line of `t` that starts with `prefix` (trimmed).
+    fn nth_line(t: &str, prefix: &str, nth: usize) -> usize {
+        t.lines().enumerate().filter(|(_, l)| l.trim_start().starts_with(prefix)).nth(nth - 1).unwrap().0 + 1
+    }
+
+    #[test]
+    fn errors_name_the_line_in_their_own_subject_and_trial() {
+        let ok = three_subjects();
+        assert!(parse(&ok).is_ok());
+        // Subject 3's height: its own height_m line (49), not subject 1's (7).
+        let bad = ok.replace("height_m = 1.63", "height_m = 16.3");
+        assert_eq!(nth_line(&bad, "height_m", 3), 49);
+        match parse(&bad).unwrap_err() {
+            ConfigError::Invalid { line, key, .. } => assert_eq!((line, key.as_str()), (49, "subject[2].height_m")),
+            e => panic!("{e}"),
+        }
+        // Subject 2's trial 2 gives both sync keys: that trial's sync_event line (44), not
+        // subject 1's trial 1's (16).
+        let mut lines: Vec<String> = ok.lines().map(String::from).collect();
+        let at = nth_line(&ok, "sync_event", 4);
+        lines.insert(at, "  sync_offset_s = 0.1".into());
+        let bad = lines.join("\n");
+        assert_eq!(at, 44);
+        match parse(&bad).unwrap_err() {
+            ConfigError::Invalid { line, key, .. } => {
+                assert_eq!((line, key.as_str()), (44, "subject[1].trial[1].sync_event"))
+            }
+            e => panic!("{e}"),
+        }
+        // A key that is not written names its own trial's header: subject 3's trial 2 without files.
+        let bad = ok.replace("  markers = \"raw/S03/p2.c3d\"\n", "");
+        let header = nth_line(&bad, "[[subject.trial]]", 6);
+        assert_eq!(header, 60);
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains("line 60: `subject[2].trial[1].markers`"), "{e}");
+        // Marker maps inside a later trial: the key in that trial's inline table.
+        let bad = ok.replace(
+            "  markers = \"raw/S02/p1.c3d\"\n",
+            "  markers = \"raw/S02/p1.c3d\"\n  marker_labels = { STRN = \"IJ\" }\n",
+        );
+        let line = nth_line(&bad, "marker_labels", 1);
+        let e = parse(&bad).unwrap_err().to_string();
+        assert!(e.contains(&format!("line {line}: `subject[1].trial[0].marker_labels.STRN`")), "{e}");
     }
 
     #[test]
