@@ -4,19 +4,15 @@
 //! Each example's pipeline.toml is used as shipped, except that its relative paths to
 //! ../shared are made absolute so the project can run in a scratch folder.
 
-use crate::util::{pipeline, scratch, shared_dir, text};
+use crate::util::{pipeline, scratch, shared_dir, shared_or_skip, text};
 use propel::signal::window::median;
 use propel::tables::Table;
 use std::path::{Path, PathBuf};
 
 /// The example's pipeline.toml in a scratch folder (paths to ../shared made absolute), or None
-/// when ../shared/data is missing.
+/// when ../shared/data/`needs` is missing (a failure under CI: `shared_or_skip`).
 fn example_project(name: &str, needs: &str) -> Option<PathBuf> {
-    let data = shared_dir().join("data").join(needs);
-    if !data.exists() {
-        eprintln!("skipped: {} not found (the shared data are not shipped with the repository)", data.display());
-        return None;
-    }
+    shared_or_skip(&format!("data/{needs}"))?;
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name).join("pipeline.toml");
     let text = std::fs::read_to_string(&src).unwrap();
     let shared = shared_dir().canonicalize().unwrap();

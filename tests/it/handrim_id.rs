@@ -18,7 +18,7 @@
 //! Offsets: the SmartWheel offsets are removed here (sin/cos/constant fit per channel on the
 //! samples where |Mz| < 0.3 N·m, propel::preprocess::wheel_offsets's fit), not by the id stage.
 
-use crate::util::shared_dir;
+use crate::util::shared_or_skip;
 use nalgebra::{Matrix3, Vector3};
 use propel::calibration::functional::model_of;
 use propel::calibration::{CalibrationTrial, FunctionalOptions, functional};
@@ -250,11 +250,7 @@ fn transport_power(lab: &TimeSeries, input: &HandrimInput, poses: &[Option<prope
 
 #[test]
 fn fei_nta_trial_02_handrim_energy_balance() {
-    let dir = shared_dir().join("data/fei-nta-propulsion/day2/trial-02");
-    if !dir.is_dir() {
-        eprintln!("skipped: {} not found (the fei-nta data are not shipped with the repository)", dir.display());
-        return;
-    }
+    let Some(dir) = shared_or_skip("data/fei-nta-propulsion/day2/trial-02") else { return };
     let rec = read_path(&dir.join("wc2.trc"), &ReadOptions::default()).unwrap();
     let lab = rec.stream("markers").unwrap().clone();
     let ts = to_thorax_frame(&lab, ISB_THORAX_MARKERS).unwrap();

@@ -2,7 +2,7 @@
 //! link placements (../shared/reference/*_dynamics.json) give back Pinocchio's q; and the shipped
 //! sample's markers give the generator's joint angles (within 1° RMS).
 
-use crate::util::{pipeline, scratch, shared_dir, text};
+use crate::util::{pipeline, scratch, shared_or_skip, text};
 use propel::ik::{IkOptions, IkSolver};
 use propel::model::markers::MarkerSpec;
 use std::path::Path;
@@ -17,11 +17,7 @@ fn json(p: &Path) -> serde_json::Value {
 
 #[test]
 fn ik_recovers_pinocchio_states_on_the_reference_models() {
-    let dir = shared_dir().join("reference");
-    if !dir.is_dir() {
-        eprintln!("skipped: {} not found", dir.display());
-        return;
-    }
+    let Some(dir) = shared_or_skip("reference") else { return };
     for name in ["arm7", "arms14", "arms14_tilted"] {
         let refd = json(&dir.join(format!("{name}_dynamics.json")));
         let mut model = propel::model::urdf::load_file(&dir.join(format!("{name}.urdf"))).unwrap();

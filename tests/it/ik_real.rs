@@ -13,7 +13,7 @@
 //! The first test calibrates per trial through the library; the second runs `pipeline run`
 //! (model + ik stages) on a pipeline.toml alone, one calibration pooled over the trials.
 
-use crate::util::{pipeline, scratch, shared_dir, text};
+use crate::util::{pipeline, scratch, shared_or_skip, text};
 use nalgebra::Vector3;
 use propel::anthro::arm_urdf::ArmModelParams;
 use propel::calibration::functional::model_of;
@@ -209,11 +209,7 @@ fn options(cl: &BTreeMap<String, Vec<String>>) -> FunctionalOptions<'_> {
 
 #[test]
 fn fei_nta_trials_through_ik_for_both_arms() {
-    let dir = shared_dir().join("data/fei-nta-propulsion");
-    if !dir.is_dir() {
-        eprintln!("skipped: {} not found (the fei-nta data are not shipped with the repository)", dir.display());
-        return;
-    }
+    let Some(dir) = shared_or_skip("data/fei-nta-propulsion") else { return };
     let lm_all = landmark_names(None);
     let (labels, cl) = (aliases(), clusters());
     for f in FILES {
@@ -419,11 +415,7 @@ handle_distance_m = 0.30
 
 #[test]
 fn fei_nta_through_pipeline_run_with_functional_calibration() {
-    let dir = shared_dir().join("data/fei-nta-propulsion");
-    if !dir.is_dir() {
-        eprintln!("skipped: {} not found (the fei-nta data are not shipped with the repository)", dir.display());
-        return;
-    }
+    let Some(dir) = shared_or_skip("data/fei-nta-propulsion") else { return };
     let dir = dir.canonicalize().unwrap();
     let proj = scratch("fei_nta_functional");
     // Functional calibration in the lab frame is a config error that says what to set.

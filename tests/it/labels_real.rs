@@ -6,7 +6,7 @@
 //! calibrated by IK put LAS behind LPS). The check must report that swap in propulsion2 only, and
 //! with `fix_label_swaps = true` the fixed trial's distances must match the other trials'.
 
-use crate::util::{pipeline, scratch, shared_dir, text};
+use crate::util::{pipeline, scratch, shared_or_skip, text};
 use propel::parquet_io::read_timeseries;
 use propel::signal::window::median;
 
@@ -40,11 +40,7 @@ fn pair_names(labels: &[&str]) -> Vec<String> {
 
 #[test]
 fn day1_left_cluster_swap_reported_and_fixed() {
-    let data = shared_dir().join("data/fei-nta-propulsion/day1");
-    if !data.exists() {
-        eprintln!("skipped: {} not found (the fei-nta data are not shipped with the repository)", data.display());
-        return;
-    }
+    let Some(data) = shared_or_skip("data/fei-nta-propulsion/day1") else { return };
     let dir = scratch("labels-day1");
     let mut toml = String::from(
         r#"[project]

@@ -48,8 +48,8 @@ fn corpus() -> Vec<(Format, String, Vec<u8>)> {
         let bytes = std::fs::read(dir.join(rel)).unwrap();
         out.push((fmt, rel.to_string(), bytes));
     }
-    let sw = crate::util::shared_dir().join("data/fei-nta-propulsion/day2/trial-02/SW1-02.csv");
-    if let Ok(b) = std::fs::read(&sw) {
+    if let Some(sw) = crate::util::shared_or_skip("data/fei-nta-propulsion/day2/trial-02/SW1-02.csv") {
+        let b = std::fs::read(&sw).unwrap();
         out.push((Format::SmartWheelCsv, "SW1-02.csv".into(), b[..b.len().min(20000)].to_vec()));
     }
     out

@@ -3,8 +3,31 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The shared data and corpora beside the checkout (not shipped with the repository):
+/// PROPEL_SHARED when set, else ../shared.
 pub fn shared_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
+    match std::env::var_os("PROPEL_SHARED") {
+        Some(d) => PathBuf::from(d),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"),
+    }
+}
+
+/// `shared_dir()/rel` when it exists. When it does not, the test that needs it is skipped
+/// (None, saying so on stderr), except under CI (`CI=true`, as .ci/run and CI services set it),
+/// where the test fails: a CI run without ../shared must not pass by skipping.
+pub fn shared_or_skip(rel: &str) -> Option<PathBuf> {
+    let p = shared_dir().join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    let ci = std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true") || v == "1");
+    assert!(
+        !ci,
+        "{} not found, and CI is set: this test needs ../shared beside the checkout (or PROPEL_SHARED)",
+        p.display()
+    );
+    eprintln!("skipped: {} not found (the shared data are not shipped with the repository)", p.display());
+    None
 }
 
 /// A fresh empty folder under the target dir (kept on failure for inspection).

@@ -8,7 +8,7 @@
 //! whole file run through `pipeline run` gives the library's published cycle figures (about 26
 //! cycles of about 1.15 s, about 45 % push).
 
-use crate::util::{pipeline, scratch, shared_dir, text};
+use crate::util::{pipeline, scratch, shared_or_skip, text};
 use propel::cycles::{Cycle, CycleRule, detect_cycles};
 use propel::preprocess::wheel_offsets::{COMPONENTS, KTK_MZ_RANGE_NM, WheelOffsets, fit_wheel_offsets};
 use propel::readers::{ReadOptions, read_path};
@@ -16,14 +16,9 @@ use propel::series::{Samples, TimeSeries};
 use propel::signal::butterworth::filtfilt_nan_segments;
 use std::path::PathBuf;
 
+/// ../shared/data/`rel`, or None (the test skipped; a failure under CI: `shared_or_skip`).
 fn data(rel: &str) -> Option<PathBuf> {
-    let p = shared_dir().join("data").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} not found (the shared data are not shipped with the repository)", p.display());
-        None
-    }
+    shared_or_skip(&format!("data/{rel}"))
 }
 
 fn kinetics(p: &std::path::Path) -> TimeSeries {
