@@ -90,6 +90,8 @@ pub enum Command {
     /// Evaluate RNEA, ABA, g(q) and M(q) of a URDF model for rows of states, to check a
     /// model against another library. IN.csv has a header naming q0.. (or joint names),
     /// qd*, and qdd* and/or tau*; an optional `# gravity: gx gy gz` line comes first.
+    /// OUT.csv names every column by joint: `rnea.<joint>`, `aba.<joint>`, `gravity.<joint>`,
+    /// `m.<row joint>.<col joint>`, joints in the order of IN.csv's q columns.
     Dynamics {
         #[arg(long)]
         urdf: PathBuf,

@@ -19,10 +19,13 @@
 //! qdd, tau) must be complete or absent. An empty cell or `NaN` is a missing value: the
 //! outputs of that row that depend on it are NaN.
 //!
-//! Output (written atomically): `time` (if given), then `rnea_<i>` = M qdd + C qd + g (N·m, if
-//! qdd given), `aba_<i>` = M⁻¹(tau − C qd − g) (rad/s², if tau given), `gravity_<i>` = g(q)
-//! (N·m), and `m_<i>_<j>` = M(q) row-major (kg·m²). Numbers are written so that they read back
-//! to the same f64.
+//! Output (written atomically), its columns named by joint (NAME as above) and in the order of
+//! the input's q columns (the model's order when they are given by index): `time` (if given), then `rnea.<NAME>` = M qdd + C qd + g (N·m, if qdd given),
+//! `aba.<NAME>` = M⁻¹(tau − C qd − g) (rad/s², if tau given), `gravity.<NAME>` = g(q) (N·m), and
+//! `m.<ROW NAME>.<COLUMN NAME>` = M(q) row by row (kg·m²). Another library's joint order for the
+//! same URDF may differ from propel's (Pinocchio's puts the left arm of arms14 first): a table in
+//! that order, its q columns named, is answered in that order and every output names its joint,
+//! so nothing is compared by position by accident. Numbers are written so that they read back to the same f64.
 
 use crate::dynamics::{Data, DynamicsError, aba, crba, gravity_torques, rnea};
 use crate::model::{Model, urdf};
@@ -130,6 +133,24 @@ fn num(v: f64) -> String {
     if v != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) { format!("{v:e}") } else { format!("{v}") }
 }
 
+/// The output columns (see the module docs): named by joint, joints in `order` (q indices).
+fn output_header(model: &Model, order: &[usize], time: bool, rnea: bool, aba: bool) -> Vec<String> {
+    let names: Vec<&str> = model.joint_names().collect();
+    let mut h: Vec<String> = Vec::new();
+    if time {
+        h.push("time".into());
+    }
+    for (quantity, given) in [("rnea", rnea), ("aba", aba), ("gravity", true)] {
+        if given {
+            h.extend(order.iter().map(|&j| format!("{quantity}.{}", names[j])));
+        }
+    }
+    for &r in order {
+        h.extend(order.iter().map(|&c| format!("m.{}.{}", names[r], names[c])));
+    }
+    h
+}
+
 /// Runs the dynamics on every row of `states_csv` and writes `out_csv` (see the module docs).
 /// Returns a one-line summary.
 pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<String, StatesError> {
@@ -177,20 +198,10 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
         tau: find_group(&model, &header, &file, hline, "tau", false)?,
         width: header.len(),
     };
-    let mut out_header: Vec<String> = Vec::new();
-    if cols.time.is_some() {
-        out_header.push("time".into());
-    }
-    if cols.qdd.is_some() {
-        out_header.extend((0..n).map(|i| format!("rnea_{i}")));
-    }
-    if cols.tau.is_some() {
-        out_header.extend((0..n).map(|i| format!("aba_{i}")));
-    }
-    out_header.extend((0..n).map(|i| format!("gravity_{i}")));
-    for r in 0..n {
-        out_header.extend((0..n).map(|c| format!("m_{r}_{c}")));
-    }
+    // The joints in the order of their q columns in the input.
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| cols.q[i]);
+    let out_header = output_header(&model, &order, cols.time.is_some(), cols.qdd.is_some(), cols.tau.is_some());
     let mut data = Data::new(&model);
     let (mut q, mut qd, mut qdd, mut tau) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut rows = 0usize;
@@ -245,16 +256,19 @@ pub fn run_dynamics(urdf: &Path, states_csv: &Path, out_csv: &Path) -> Result<St
             let e = |source: DynamicsError| StatesError::Dynamics { file: file.clone(), line: line_no, source };
             if let Some(c) = &cols.qdd {
                 get(c, &mut qdd);
-                rec.extend(rnea(&model, &mut data, &q, &qd, &qdd, &[]).map_err(e)?.iter().map(|v| num(*v)));
+                let t = rnea(&model, &mut data, &q, &qd, &qdd, &[]).map_err(e)?;
+                rec.extend(order.iter().map(|&i| num(t[i])));
             }
             if let Some(c) = &cols.tau {
                 get(c, &mut tau);
-                rec.extend(aba(&model, &mut data, &q, &qd, &tau, &[]).map_err(e)?.iter().map(|v| num(*v)));
+                let a = aba(&model, &mut data, &q, &qd, &tau, &[]).map_err(e)?;
+                rec.extend(order.iter().map(|&i| num(a[i])));
             }
-            rec.extend(gravity_torques(&model, &mut data, &q).map_err(e)?.iter().map(|v| num(*v)));
+            let g = gravity_torques(&model, &mut data, &q).map_err(e)?;
+            rec.extend(order.iter().map(|&i| num(g[i])));
             let m = crba(&model, &mut data, &q).map_err(e)?;
-            for r in 0..n {
-                for c in 0..n {
+            for &r in &order {
+                for &c in &order {
                     rec.push(num(m[(r, c)]));
                 }
             }
@@ -311,7 +325,7 @@ mod tests {
         assert!(s.contains("2 states") && s.contains("rnea, aba, gravity, M"), "{s}");
         let out = std::fs::read_to_string(d.join("o.csv")).unwrap();
         let mut it = out.lines();
-        assert_eq!(it.next().unwrap(), "time,rnea_0,aba_0,gravity_0,m_0_0");
+        assert_eq!(it.next().unwrap(), "time,rnea.j1,aba.j1,gravity.j1,m.j1.j1");
         let v: Vec<f64> = it.next().unwrap().split(',').map(|c| c.parse().unwrap()).collect();
         let g = m * G * l * 0.5f64.sin();
         assert!((v[1] - (m * l * l * 2.0 + g)).abs() < 1e-13);

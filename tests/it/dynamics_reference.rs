@@ -249,15 +249,110 @@ fn pipeline_dynamics_reproduces_every_reference_file() {
         let mut errs = Errors::default();
         for (s, (st, line)) in states.iter().zip(lines).enumerate() {
             let v: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
-            let pick = |p: &str| (0..n).map(|i| v[col(&format!("{p}_{i}"))]).collect::<Vec<f64>>();
+            let pick = |p: &str| names.iter().map(|j| v[col(&format!("{p}.{j}"))]).collect::<Vec<f64>>();
             errs.check(&stem, "rnea", s, &pick("rnea"), &nums(&st["rnea"]));
             errs.check(&stem, "aba", s, &pick("aba"), &nums(&st["aba"]));
             errs.check(&stem, "gravity", s, &pick("gravity"), &nums(&st["gravity"]));
-            let m: Vec<f64> = (0..n * n).map(|k| v[col(&format!("m_{}_{}", k / n, k % n))]).collect();
+            let m: Vec<f64> = (0..n * n).map(|k| v[col(&format!("m.{}.{}", names[k / n], names[k % n]))]).collect();
             errs.check(&stem, "crba", s, &m, &nums(&st["crba"]));
         }
         std::fs::remove_dir_all(&dir).ok();
     }
+}
+
+/// Runs `pipeline dynamics` on a CSV text; the output as column name -> values.
+fn run_dynamics_csv(urdf: &Path, dir: &Path, name: &str, csv: &str) -> (Vec<String>, BTreeMap<String, Vec<f64>>) {
+    let (inp, out) = (dir.join(format!("{name}.csv")), dir.join(format!("{name}.out.csv")));
+    std::fs::write(&inp, csv).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+        .args(["dynamics", "--urdf"])
+        .arg(urdf)
+        .arg("--states")
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let mut cols: BTreeMap<String, Vec<f64>> = head.iter().map(|h| (h.clone(), Vec::new())).collect();
+    for line in lines {
+        for (h, c) in head.iter().zip(line.split(',')) {
+            cols.get_mut(h).unwrap().push(c.parse().unwrap());
+        }
+    }
+    (head, cols)
+}
+
+#[test]
+fn pipeline_dynamics_names_its_outputs_by_joint_in_any_input_order() {
+    // arms14 in propel's (URDF) joint order, and the same states with the columns in another
+    // library's order (left arm first, each arm's joints reversed): every output column is
+    // named by its joint and holds the same numbers in both runs, and the outputs follow the
+    // input's order (a table in Pinocchio's order is answered in Pinocchio's order).
+    let urdf_path = reference_dir().join("arms14.urdf");
+    let model = arms14();
+    let n = model.nq();
+    let names: Vec<String> = model.joint_names().map(String::from).collect();
+    let (right, left): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| names[i].starts_with("r_"));
+    assert_eq!((right.len(), left.len()), (7, 7), "{names:?}");
+    let perm: Vec<usize> = left.iter().rev().chain(right.iter().rev()).copied().collect();
+    let states: Vec<[Vec<f64>; 4]> = (0..3)
+        .map(|s| {
+            let f = |k: usize, i: usize| (0.3 + 0.1 * s as f64) * ((k * n + i) as f64 * 0.7 + 0.2).sin();
+            [0, 1, 2, 3].map(|k| (0..n).map(|i| f(k, i)).collect())
+        })
+        .collect();
+    let csv = |order: &[usize]| {
+        let mut header = vec!["time".to_string()];
+        for p in ["q_", "qd_", "qdd_", "tau_"] {
+            header.extend(order.iter().map(|&i| format!("{p}{}", names[i])));
+        }
+        let mut t = "# gravity: 0 0 -9.81\n".to_string() + &header.join(",") + "\n";
+        for (s, st) in states.iter().enumerate() {
+            let mut row = vec![format!("{}", s as f64 * 0.01)];
+            for v in st {
+                row.extend(order.iter().map(|&i| format!("{:?}", v[i])));
+            }
+            t += &(row.join(",") + "\n");
+        }
+        t
+    };
+    let dir = crate::util::scratch("dyn-names");
+    let natural: Vec<usize> = (0..n).collect();
+    let (head_a, a) = run_dynamics_csv(&urdf_path, &dir, "natural", &csv(&natural));
+    let (head_b, b) = run_dynamics_csv(&urdf_path, &dir, "permuted", &csv(&perm));
+    // Every quantity per joint, and M per pair of joints, by name.
+    let mut want = vec!["time".to_string()];
+    for q in ["rnea", "aba", "gravity"] {
+        want.extend(perm.iter().map(|&i| format!("{q}.{}", names[i])));
+    }
+    for &r in &perm {
+        want.extend(perm.iter().map(|&c| format!("m.{}.{}", names[r], names[c])));
+    }
+    assert_eq!(head_b, want, "the permuted run's columns follow its input order");
+    assert_eq!(head_a.len(), head_b.len());
+    assert_eq!(head_a[1], format!("rnea.{}", names[0]), "the natural run is in the model's order");
+    assert_eq!(a, b, "same named columns, same numbers");
+    // The named values are the library's for that joint.
+    let mut d = Data::new(&model);
+    for (s, [q, qd, qdd, tau]) in states.iter().enumerate() {
+        let t = rnea(&model, &mut d, q, qd, qdd, &[]).unwrap().to_vec();
+        let g = gravity_torques(&model, &mut d, q).unwrap().to_vec();
+        let m = crba(&model, &mut d, q).unwrap().clone();
+        let acc = aba(&model, &mut d, q, qd, tau, &[]).unwrap().to_vec();
+        for (i, j) in names.iter().enumerate() {
+            assert_eq!(b[&format!("rnea.{j}")][s], t[i], "rnea.{j}");
+            assert_eq!(b[&format!("aba.{j}")][s], acc[i], "aba.{j}");
+            assert_eq!(b[&format!("gravity.{j}")][s], g[i], "gravity.{j}");
+            for (c, k) in names.iter().enumerate() {
+                assert_eq!(b[&format!("m.{j}.{k}")][s], m[(i, c)], "m.{j}.{k}");
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn arms14() -> Model {
