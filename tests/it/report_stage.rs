@@ -4,7 +4,8 @@
 //! the OpenSim exports load with OpenSim's Python API and give back the joint angles and torques of
 //! the Parquet outputs; playback.mcap reads back with the Python `mcap` package, every message
 //! validates against the Foxglove JSON schemas (npm @foxglove/schemas) and its markers and joint
-//! angles are the measured ones; a change of a report option reruns only the report.
+//! angles are the measured ones; a change of a report option reruns only the report. The same
+//! run's Parquet outputs are read back with pandas and pyarrow (pyarrow_readback).
 
 use crate::util::{foxglove_schemas, pipeline, python_with, sample_project, text};
 use propel::series::Samples;
@@ -68,6 +69,10 @@ fn reports_exports_and_playback_of_the_sample() {
     let d = sample_project("report");
     let o = pipeline(&d, &["run"]);
     assert!(o.status.success(), "{}", text(&o));
+    // Every Parquet output reads with pandas and pyarrow alike (checked on this run, not a second).
+    let t = std::time::Instant::now();
+    crate::pyarrow_readback::pandas_and_pyarrow_read_every_output(&d, &["S01", "S02"]);
+    eprintln!("pandas/pyarrow read-back of derived/: {:.1} s", t.elapsed().as_secs_f64());
     let subject_figs: Vec<String> = ["lever_angle", "convergence", "tuning", "torque_ranges_shoulder"]
         .into_iter()
         .chain(["torque_ranges_distal", "cycle_time", "push_share", "marker_residuals"])
