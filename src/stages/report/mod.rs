@@ -34,7 +34,7 @@ use std::path::PathBuf;
 
 pub struct ReportStage;
 
-const VERSION: u32 = 6;
+const VERSION: u32 = 7;
 
 /// The scenario the report's simulated-motion figures, exports and playback show: the one the
 /// validate stage compares with the measured motion (`[validate] scenario`).
@@ -56,6 +56,7 @@ fn input_files(ctx: &StageCtx) -> Vec<PathBuf> {
         cycles::stats(ctx),
         cycles::stats_csv(ctx),
         model::urdf(ctx),
+        model::osim(ctx),
     ];
     for sc in &ctx.cfg.optimize.scenarios {
         v.push(optimize::convergence(ctx, sc));
@@ -95,7 +96,8 @@ fn exports(ctx: &StageCtx, inputs: &Inputs, out: &mut Outputs) -> Result<Vec<Pat
     let read = |p: PathBuf| -> Result<crate::series::TimeSeries, StageError> {
         Ok(crate::parquet_io::read_timeseries(&inputs.path(p)?)?)
     };
-    let mut files = Vec::new();
+    // The subject's model for OpenSim, beside the motions it moves.
+    let mut files = vec![copy(out, inputs, model::osim(ctx), export(ctx, "model.osim"))?];
     let mut put = |out: &mut Outputs, name: String, text: Option<String>| -> Result<(), StageError> {
         if let Some(t) = text {
             let target = export(ctx, &name);
