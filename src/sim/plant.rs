@@ -134,9 +134,10 @@
 //! advanced with the new velocities. [`Plant::new`] allocates everything; [`Plant::step`]
 //! does not allocate.
 //!
-//! Semi-implicit Euler is first order: in the free-swing test its energy error is about
-//! 4·10⁻³ J per J of peak kinetic energy at 1 ms (and ten times less at 0.1 ms); it is
-//! bounded, not drifting. Explicit integration also bounds the joint-space gains a controller
+//! Semi-implicit Euler is first order: in the free-swing test its energy error (max |E − E0|
+//! over the peak kinetic energy, which does not depend on the potential energy's datum) is
+//! 2.1·10⁻² at 1 ms, 1.1·10⁻² at 0.5 ms and 2.1·10⁻³ at 0.1 ms, a joint-limit spring's onset
+//! included (a kink in the force; about 2.5 times less without); it is bounded, not drifting. Explicit integration also bounds the joint-space gains a controller
 //! may use: the arm has light modes (forearm rotation and wrist, ~10⁻³ kg·m²; the difference
 //! of shoulder plane and rotation at low elevation), so a joint damping D needs D dt / I ≲ 1,
 //! and the shoulder must stay off elevation 0, where the mass matrix is singular

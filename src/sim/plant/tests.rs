@@ -30,11 +30,17 @@ fn planar_arms(z: f64) -> Model {
 
 /// [`planar_arms`] with the right elbow's upper limit at `elbow_r_upper` (rad).
 fn planar_arms_with(z: f64, elbow_r_upper: f64) -> Model {
+    planar_arms_at(z, elbow_r_upper, 0.0)
+}
+
+/// [`planar_arms_with`] with the shoulders `lift` m higher (0.90 + lift m above the origin).
+fn planar_arms_at(z: f64, elbow_r_upper: f64, lift: f64) -> Model {
+    let y = 0.90 + lift;
     let arm = |sfx: &str, z: f64| {
         let el_hi = if sfx == "_r" { elbow_r_upper } else { 3.0 };
         format!(
             r#"<joint name="sh{sfx}" type="revolute"><parent link="world"/><child link="ua{sfx}"/>
-             <origin xyz="-0.30 0.90 {z}"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+             <origin xyz="-0.30 {y} {z}"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
              <link name="ua{sfx}"><inertial><origin xyz="0 -0.15 0"/><mass value="2.0"/>
              <inertia ixx="0.015" iyy="0.002" izz="0.015" ixy="0" ixz="0" iyz="0"/></inertial></link>
              <joint name="el{sfx}" type="revolute"><parent link="ua{sfx}"/><child link="fa{sfx}"/>
@@ -121,11 +127,15 @@ mod physics {
 
     /// The free swing's plant: planar arms (see [`planar_arms`]) with the right elbow's upper limit
     /// at 1.5 rad (inside the 0.8-1.7 rad the elbow sweeps without it, so the limit spring
-    /// works), clutch off, no rolling resistance, step `dt`; `damped`: the default grip, rotational
-    /// grip and limit dampers, else none (springs only).
-    fn free_swing_plant(dt: f64, damped: bool) -> (Model, PlantParams) {
+    /// works), clutch off, no rolling resistance, step `dt`, shoulders and lever pivots `lift` m
+    /// higher than the sample's (the same motion; only the potential energy's zero moves);
+    /// `damped`: the default grip, rotational grip and limit dampers, else none (springs only).
+    fn free_swing_plant_at(dt: f64, damped: bool, lift: f64) -> (Model, PlantParams) {
         let (_, mut params) = arm_setup();
-        let model = planar_arms_with(params.pivot_m[0][2], 1.5);
+        let model = planar_arms_at(params.pivot_m[0][2], 1.5, lift);
+        for p in &mut params.pivot_m {
+            p[1] += lift;
+        }
         params.clutch_enabled = false;
         if !damped {
             params.grip_damping_ns_per_m = 0.0;
@@ -139,7 +149,7 @@ mod physics {
 
     /// What a free swing measured.
     struct Swing {
-        /// max |E − E0|, |E0|, max kinetic energy (J), max grip error (m), max rotational grip
+        /// max |E − E0|, E0, max kinetic energy (J), max grip error (m), max rotational grip
         /// error (rad), max limit torque (N·m), E at every step (J).
         max_dev: f64,
         e0: f64,
@@ -150,23 +160,30 @@ mod physics {
         energy: Vec<f64>,
     }
 
+    impl Swing {
+        /// The energy error against the energy that moves: max |E − E0| over the peak kinetic
+        /// energy (arms + levers). Independent of where the potential energy is zero, unlike
+        /// max |E − E0| / |E0| (E0 holds m g h from an arbitrary datum).
+        fn drift(&self) -> f64 {
+            self.max_dev / self.max_t
+        }
+    }
+
     /// Runs the free swing for 5 s ([`free_swing_plant`]).
     fn free_swing(dt: f64, damped: bool) -> Swing {
-        let (model, params) = free_swing_plant(dt, damped);
+        free_swing_at(dt, damped, 0.0)
+    }
+
+    /// [`free_swing`] `lift` m higher ([`free_swing_plant_at`]).
+    fn free_swing_at(dt: f64, damped: bool, lift: f64) -> Swing {
+        let (model, params) = free_swing_plant_at(dt, damped, lift);
         let mut plant = Plant::new(&model, params).unwrap();
         let mut st = plant.initial_state([0.5, -0.4], &[0.5, 1.0, 0.5, 1.0]).unwrap();
         let tau = vec![0.0; model.nq()];
         let e0 = plant.energy(&st);
         let steps = (5.0 / dt).round() as usize;
-        let mut w = Swing {
-            max_dev: 0.0,
-            e0: e0.abs(),
-            max_t: 0.0,
-            max_err: 0.0,
-            max_angle: 0.0,
-            max_limit: 0.0,
-            energy: vec![],
-        };
+        let mut w =
+            Swing { max_dev: 0.0, e0, max_t: 0.0, max_err: 0.0, max_angle: 0.0, max_limit: 0.0, energy: vec![] };
         let mut d = Data::new(&model);
         let il = plant.params().lever_inertia_kgm2;
         for _ in 0..steps {
@@ -189,30 +206,78 @@ mod physics {
     /// and rotational springs + the right elbow's limit spring conserve energy (the wheel stays
     /// parked on the ratchet); the rotational grip and the limit spring both work in the swing.
     /// Planar arms (see [`planar_arms`]): the 7-DOF arms fall through the shoulder singularity
-    /// without torques. Semi-implicit Euler is first order: its energy error scales with dt.
+    /// without torques.
+    ///
+    /// The error is measured against the energy that moves ([`Swing::drift`]: max |E − E0| over
+    /// 5 s / peak kinetic energy, here 0.49 J), not against |E0|, which holds the potential energy
+    /// from the world origin's datum (see the next test). Semi-implicit Euler is first order;
+    /// measured: drift 2.15·10⁻² at dt 1 ms (the plant's default), 1.10·10⁻² at 0.5 ms,
+    /// 2.14·10⁻³ at 0.1 ms (the limit spring's onset, a kink in the force, costs a factor 2.5
+    /// against the smooth swing with the elbow limit out of reach). The bounds are those figures
+    /// plus about 10 %.
     #[test]
     fn free_swing_conserves_energy() {
-        let s3 = free_swing(1e-3, false);
-        let s4 = free_swing(1e-4, false);
-        let (dev3, e0, t3, dev4, t4) = (s3.max_dev, s3.e0, s3.max_t, s4.max_dev, s4.max_t);
+        let (s3, s5, s4) = (free_swing(1e-3, false), free_swing(5e-4, false), free_swing(1e-4, false));
         eprintln!(
-            "energy: |E0| {e0:.3} J, peak T {t3:.3} J; max |dE| {dev3:.3e} J (dt 1 ms), {dev4:.3e} J (dt 0.1 ms); \
-             grip error {:.2e} / {:.2e} m, grip angle up to {:.3} rad, limit torque up to {:.2} N·m",
-            s3.max_err, s4.max_err, s3.max_angle, s3.max_limit
+            "energy: E0 {:.3} J, peak T {:.3} J; drift max |dE| / peak T: {:.3e} (dt 1 ms), {:.3e} (0.5 ms), \
+             {:.3e} (0.1 ms); max |dE| / |E0| {:.3e} (1 ms); grip error {:.2e} / {:.2e} m, grip angle up to {:.3} \
+             rad, limit torque up to {:.2} N·m",
+            s3.e0,
+            s3.max_t,
+            s3.drift(),
+            s5.drift(),
+            s4.drift(),
+            s3.max_dev / s3.e0.abs(),
+            s3.max_err,
+            s4.max_err,
+            s3.max_angle,
+            s3.max_limit
         );
-        assert!(t3 > 0.2, "the swing must move: peak kinetic energy {t3} J");
+        assert!(s3.max_t > 0.2, "the swing must move: peak kinetic energy {} J", s3.max_t);
         // both conservative additions are loaded in the swing
         assert!(s3.max_angle > 0.02, "rotational grip {} rad", s3.max_angle);
         assert!(s3.max_limit > 1.0, "limit torque {} N·m", s3.max_limit);
-        // relative to the total energy (datum: world origin), at the default 1 ms step; the limit
-        // spring's onset (a kink in the force) costs a factor 2.5 against the smooth swing
-        // (max |dE| 1.06e-2 J against 4.0e-3 J with the elbow limit out of reach)
-        assert!(dev3 / e0 < 3e-4, "{}", dev3 / e0);
-        // relative to the energy that moves (peak kinetic), at 0.1 ms
-        assert!(dev4 / t4 < 3e-3, "{}", dev4 / t4);
-        // first order: ten times smaller step, about ten times smaller error
-        let ratio = dev3 / dev4;
-        assert!((5.0..20.0).contains(&ratio), "{ratio}");
+        assert!(s3.drift() < 2.4e-2, "drift at 1 ms: {:e}", s3.drift());
+        assert!(s5.drift() < 1.2e-2, "drift at 0.5 ms: {:e}", s5.drift());
+        assert!(s4.drift() < 2.4e-3, "drift at 0.1 ms: {:e}", s4.drift());
+        // first order: half the step, about half the error; a tenth, about a tenth
+        let (r2, r10) = (s3.drift() / s5.drift(), s3.drift() / s4.drift());
+        assert!((1.6..2.5).contains(&r2) && (7.0..13.0).contains(&r10), "{r2} {r10}");
+    }
+
+    /// The drift measure does not depend on where the potential energy is zero: the same swing
+    /// with shoulders and pivots 9 m higher (E0 higher by m g · 9 m; the plant takes pivots
+    /// within ±10 m), and lowered until E0 ≈ 0, has the same drift to 10⁻⁶, while the old measure
+    /// max |E − E0| / |E0| follows 1 / |E0|: 15 times smaller 9 m up, and hundreds of times
+    /// larger where the datum makes E0 vanish, for the same integrator error.
+    #[test]
+    fn energy_drift_does_not_depend_on_the_potential_zero() {
+        let (low, high) = (free_swing_at(1e-3, false, 0.0), free_swing_at(1e-3, false, 9.0));
+        // E0 is linear in the lift: the lift that makes it vanish
+        let zero_lift = -low.e0 / ((high.e0 - low.e0) / 9.0);
+        let zero = free_swing_at(1e-3, false, zero_lift);
+        let old = |s: &Swing| s.max_dev / s.e0.abs();
+        eprintln!(
+            "datum: E0 {:.3} / {:.3} / {:.3e} J (0 m, 9 m up, {zero_lift:.3} m); drift {:.6e} / {:.6e} / {:.6e}; \
+             old measure {:.3e} / {:.3e} / {:.3e}",
+            low.e0,
+            high.e0,
+            zero.e0,
+            low.drift(),
+            high.drift(),
+            zero.drift(),
+            old(&low),
+            old(&high),
+            old(&zero)
+        );
+        assert!(high.e0 - low.e0 > 500.0, "the datum moved: {} vs {} J", low.e0, high.e0);
+        assert!(zero.e0.abs() < 1e-3 * low.e0.abs(), "E0 {} J", zero.e0);
+        for s in [&high, &zero] {
+            assert!((s.max_t / low.max_t - 1.0).abs() < 1e-6, "the same motion: {} vs {}", s.max_t, low.max_t);
+            assert!((s.drift() / low.drift() - 1.0).abs() < 1e-6, "{} vs {}", s.drift(), low.drift());
+        }
+        // what the old measure made of it
+        assert!(old(&high) < old(&low) / 10.0 && old(&zero) > 100.0 * old(&low), "{} {}", old(&high), old(&zero));
     }
 
     /// The same swing with the grip, rotational-grip and joint-limit dampers on (defaults): the
@@ -338,7 +403,10 @@ mod physics {
 
     /// The 7-DOF arms with conservative joint springs τ = −K (q − q0) (they keep the shoulders off
     /// the singularity; the springs' ½ K |q − q0|² joins the energy), clutch off, no damping:
-    /// energy conserved with the real arm model's ABA, grip springs and levers.
+    /// energy conserved with the real arm model's ABA, grip springs and levers. Drift against the
+    /// peak kinetic energy (as [`free_swing_conserves_energy`]; |E0| = 50 J is mostly potential
+    /// energy from the world origin's datum): measured 5.6·10⁻³ over 2 s at dt 0.1 ms (peak T
+    /// 0.076 J); bound 6.3·10⁻³.
     #[test]
     fn arm_model_with_joint_springs_conserves_energy() {
         let (model, mut params) = arm_setup();
@@ -371,10 +439,12 @@ mod physics {
             let t_levers: f64 = st.lever_rate.iter().map(|w| 0.5 * il * w * w).sum();
             max_t = max_t.max(dynamics::kinetic_energy(&model, &mut d, &st.q, &st.qd).unwrap() + t_levers);
         }
-        eprintln!("7-DOF energy: |E0| {:.3} J, peak T {max_t:.3} J, max |dE| {max_dev:.3e} J", e0.abs());
+        eprintln!(
+            "7-DOF energy: E0 {e0:.3} J, peak T {max_t:.3} J, max |dE| {max_dev:.3e} J: drift {:.3e}",
+            max_dev / max_t
+        );
         assert!(max_t > 0.01, "{max_t}");
-        assert!(max_dev / e0.abs() < 1e-4, "{}", max_dev / e0.abs());
-        assert!(max_dev / max_t < 1e-2, "{}", max_dev / max_t);
+        assert!(max_dev / max_t < 6.3e-3, "{}", max_dev / max_t);
     }
 
     /// Clutches locked, arms detached (k = c = 0; planar arms hanging at rest), levers with their
