@@ -258,7 +258,10 @@ mod tests {
         };
         assert!(row.write_scaled(&dir.join("row"), 1).is_ok());
         let empty = HeatMap { z: vec![vec![f64::NAN; 3]; 2], ..map };
-        assert!(empty.write_scaled(&dir.join("none"), 1).is_err());
+        assert!(
+            matches!(empty.write_scaled(&dir.join("none"), 1), Err(ReportError::NoData(t)) if t == "S01: objective")
+        );
+        assert!(!dir.join("none.svg").exists());
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -44,19 +44,17 @@ const PAPER_COLOUR: usize = 6;
 fn level(label: String, x0: f64, x1: f64, y_deg: f64) -> Series {
     let n = 200;
     let x: Vec<f64> = (0..=n).map(|i| x0 + (x1 - x0) * i as f64 / n as f64).collect();
-    let mut s = Series::line(label, x, vec![y_deg; n + 1], PAPER_COLOUR);
-    s.dashed = true;
-    s
+    Series::reference(label, x, vec![y_deg; n + 1], PAPER_COLOUR)
 }
 
 /// The `paper` scenario's lever angle over time per subject (`(label, trajectory)`, channel
-/// `lever_angle_r` rad), with the paper's Fig. 5 range. None without a trajectory that has the
-/// channel.
+/// `lever_angle_r` rad), with the paper's Fig. 5 range. A trajectory without a finite lever
+/// angle is left out; None when none is left.
 pub fn paper_scenario_figure(subjects: &[(String, &TimeSeries)], title: &str) -> Option<LineFigure> {
     let mut series = Vec::new();
     let mut t_end: f64 = 0.0;
     for (k, (label, ts)) in subjects.iter().enumerate() {
-        let Some(a) = ts.scalar("lever_angle_r") else { continue };
+        let Some(a) = ts.scalar("lever_angle_r").filter(|a| a.iter().any(|v| v.is_finite())) else { continue };
         let t: Vec<f64> = (0..a.len()).map(|i| ts.start_s + i as f64 / ts.rate_hz).collect();
         t_end = t_end.max(t.last().copied().unwrap_or(0.0));
         series.push(Series::line(label.clone(), t, deg(a), k + 1));
@@ -79,14 +77,14 @@ pub fn paper_scenario_figure(subjects: &[(String, &TimeSeries)], title: &str) ->
 
 /// The `measured` scenario's simulated mean cycle per subject against time since push onset,
 /// beside `measured` (mean ± SD, band) and the paper's measured cycle time as a marker line.
-/// None when nothing has finite values.
+/// A cycle without a finite cycle time or mean curve is left out; None when nothing is left.
 pub fn measured_scenario_figure(
     simulated: &[(String, MeanCycle)],
     measured: Option<&MeanCycle>,
     title: &str,
 ) -> Option<LineFigure> {
     let mut series = Vec::new();
-    if let Some(m) = measured.filter(|m| m.cycle_time_s.is_finite()) {
+    if let Some(m) = measured.filter(|m| m.cycle_time_s.is_finite() && m.mean_rad.iter().any(|v| v.is_finite())) {
         let y = deg(&m.mean_rad);
         let sd_deg: Vec<f64> = m.sd_rad.iter().map(|s| s.to_degrees()).collect();
         let mut s =

@@ -26,8 +26,13 @@ pub enum ReportError {
     /// A drawing backend's error on the figure file `path`.
     #[error("{}: {message}", path.display())]
     Draw { path: PathBuf, message: String },
+    /// A figure without data to draw (no series, or only reference lines); named by its title.
     #[error("{0}: no finite data to plot")]
     NoData(String),
+    /// One series of a figure has no finite point: drawn, it would be a legend entry over
+    /// nothing; named by the figure's title and the series' label.
+    #[error("{figure}: series \"{series}\" has no finite data to plot")]
+    EmptySeries { figure: String, series: String },
     #[error("{0}: no categories to plot")]
     NoCategories(String),
     #[error("{title}: a {w} × {h} px figure at {scale}× exceeds {max} px (too many categories?)")]

@@ -12,6 +12,21 @@ pub struct Figure {
     pub caption: String,
 }
 
+impl Figure {
+    /// The figure with its caption naming the series left out for having no finite value
+    /// (`dropped`, from `drop_empty_series`); unchanged when none was.
+    pub fn noting_dropped(mut self, dropped: &[String]) -> Figure {
+        if !dropped.is_empty() {
+            let names: Vec<String> = dropped
+                .iter()
+                .map(|l| if l.is_empty() { "an unlabelled series".to_string() } else { format!("\"{l}\"") })
+                .collect();
+            self.caption = format!("{} Not drawn, no finite values: {}.", self.caption.trim_end(), names.join(", "));
+        }
+        self
+    }
+}
+
 /// A small table shown on the page (already formatted cells).
 #[derive(Debug, Clone, Default)]
 pub struct TextTable {
@@ -144,6 +159,15 @@ impl Page {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The caption names what was left out of a figure, quoted; an unlabelled series by that.
+    #[test]
+    fn captions_name_the_dropped_series() {
+        let f = Figure { svg: PathBuf::from("f.svg"), caption: "Lever angle. ".into() };
+        assert_eq!(f.clone().noting_dropped(&[]).caption, "Lever angle. ");
+        let g = f.noting_dropped(&["simulated".into(), String::new()]);
+        assert_eq!(g.caption, "Lever angle. Not drawn, no finite values: \"simulated\", an unlabelled series.");
+    }
 
     #[test]
     fn pages_escape_text_and_use_relative_paths() {

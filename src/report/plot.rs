@@ -83,6 +83,9 @@ pub struct Series {
     pub marker: Marker,
     /// Draw the line through the points (false: markers only; the legend shows the marker).
     pub line: bool,
+    /// A reference drawn for comparison (e.g. a published value), not data: a figure whose only
+    /// series are references is refused like an empty one.
+    pub reference: bool,
 }
 
 impl Series {
@@ -98,7 +101,18 @@ impl Series {
             error: None,
             marker: Marker::Circle,
             line: true,
+            reference: false,
         }
+    }
+
+    /// A dashed reference line (not data; see [`Series::reference`]).
+    pub fn reference(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>, colour: usize) -> Self {
+        Series { dashed: true, reference: true, ..Series::line(label, x, y, colour) }
+    }
+
+    /// Whether the series has a point to draw: a finite (x, y) pair (with y > 0 on a log axis).
+    pub fn has_data(&self, log_y: bool) -> bool {
+        finite_pairs(&self.x, &self.y).iter().any(|(_, y)| !log_y || *y > 0.0)
     }
 
     /// Markers only, no line.
@@ -148,8 +162,21 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
 }
 
 impl LineFigure {
-    /// Writes `<stem>.svg` and `<stem>.png` (PNG at 3× the SVG size); returns both paths. Errors
-    /// when no series has a finite point (an empty figure is not written) or on I/O.
+    /// Removes the series without a point to draw ([`Series::has_data`]) and returns their
+    /// labels, for a caller that draws the rest and says what is missing (the report stages do).
+    pub fn drop_empty_series(&mut self) -> Vec<String> {
+        let log_y = self.log_y;
+        let (keep, dropped): (Vec<Series>, Vec<Series>) =
+            std::mem::take(&mut self.series).into_iter().partition(|s| s.has_data(log_y));
+        self.series = keep;
+        dropped.into_iter().map(|s| s.label).collect()
+    }
+
+    /// Writes `<stem>.svg` and `<stem>.png` (PNG at 3× the SVG size); returns both paths. Nothing
+    /// is written, and the error says why, for a figure that would be blank or lie by omission:
+    /// a series without a point to draw ([`ReportError::EmptySeries`]: drop it first with
+    /// [`LineFigure::drop_empty_series`] to draw the others), or no data series at all, only
+    /// references or none ([`ReportError::NoData`]); or on I/O.
     pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
         self.write_scaled(stem, 3)
     }
@@ -157,6 +184,12 @@ impl LineFigure {
     /// [`LineFigure::write`] with the PNG at `png_scale` (≥ 1) times the SVG size.
     pub fn write_scaled(&self, stem: &Path, png_scale: u32) -> Result<Vec<PathBuf>, ReportError> {
         let k = png_scale.max(1);
+        if let Some(s) = self.series.iter().find(|s| !s.has_data(self.log_y)) {
+            return Err(ReportError::EmptySeries { figure: self.title.clone(), series: s.label.clone() });
+        }
+        if !self.series.iter().any(|s| !s.reference) {
+            return Err(ReportError::NoData(self.title.clone()));
+        }
         register_font()?;
         let all_x = self.series.iter().flat_map(|s| s.x.iter().copied());
         let xr = range(all_x, false).ok_or_else(|| ReportError::NoData(self.title.clone()))?;
@@ -370,6 +403,57 @@ mod tests {
         assert!(g.write(&dir.join("conv")).is_ok());
         let empty = LineFigure { series: vec![Series::line("none", vec![f64::NAN], vec![1.0], 0)], ..g };
         assert!(empty.write(&dir.join("empty")).unwrap_err().to_string().contains("no finite data"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A series without a finite point is refused with [`ReportError::EmptySeries`] naming it
+    /// (a legend entry over nothing), and nothing is written; [`LineFigure::drop_empty_series`]
+    /// takes it out and names it, and the rest draws. A figure of reference lines only, or
+    /// without series, is [`ReportError::NoData`]; on a log axis a series of values ≤ 0 is empty.
+    #[test]
+    fn empty_series_are_refused_not_drawn_blank() {
+        let dir = std::env::temp_dir().join(format!("propel-plot-empty-{}", std::process::id()));
+        let x: Vec<f64> = (0..10).map(f64::from).collect();
+        let data = Series::line("data", x.clone(), x.iter().map(|v| v * v).collect(), 1);
+        let gaps = Series::line("gaps", x.clone(), vec![f64::NAN; 10], 2);
+        let paper = Series::reference("paper", vec![0.0, 9.0], vec![40.0; 2], 0);
+        let mut f = LineFigure {
+            title: "S01: test".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            series: vec![data.clone(), gaps, paper.clone()],
+            width: Width::Single,
+            log_y: false,
+        };
+        let e = f.write(&dir.join("mixed")).unwrap_err();
+        assert!(
+            matches!(&e, ReportError::EmptySeries { figure, series } if figure == "S01: test" && series == "gaps"),
+            "{e:?}"
+        );
+        assert!(!dir.join("mixed.svg").exists() && !dir.join("mixed.png").exists());
+        // No point in x either: the same.
+        let no_x = LineFigure {
+            series: vec![data.clone(), Series::line("no x", vec![f64::NAN; 3], vec![1.0; 3], 3)],
+            ..f.clone()
+        };
+        assert!(
+            matches!(no_x.write(&dir.join("no_x")), Err(ReportError::EmptySeries { series, .. }) if series == "no x")
+        );
+        assert_eq!(f.drop_empty_series(), vec!["gaps".to_string()]);
+        assert_eq!(f.series.len(), 2);
+        assert!(f.write(&dir.join("mixed")).is_ok());
+        // References only: nothing measured or simulated to show.
+        let refs = LineFigure { series: vec![paper], ..f.clone() };
+        assert!(matches!(refs.write(&dir.join("refs")), Err(ReportError::NoData(t)) if t == "S01: test"));
+        let none = LineFigure { series: vec![], ..f.clone() };
+        assert!(matches!(none.write(&dir.join("none")), Err(ReportError::NoData(_))));
+        // A log axis cannot show y ≤ 0.
+        let log =
+            LineFigure { series: vec![data, Series::line("zero", x.clone(), vec![0.0; 10], 2)], log_y: true, ..f };
+        assert!(
+            matches!(log.write(&dir.join("log")), Err(ReportError::EmptySeries { series, .. }) if series == "zero")
+        );
+        assert!(!dir.join("refs.svg").exists() && !dir.join("log.svg").exists());
         std::fs::remove_dir_all(&dir).ok();
     }
 }

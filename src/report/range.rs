@@ -216,13 +216,37 @@ impl RangeFigure {
         (a.is_finite() && b.is_finite()).then_some((a, b))
     }
 
-    /// Writes `<stem>.svg` and `<stem>.png`, returns both paths; an error when no interval has a
-    /// finite value, when categories is empty, or on I/O errors (message names the file).
+    /// Removes the series without a mark to draw (no interval with a finite end on an existing
+    /// category) and returns their labels, for a caller that draws the rest and says what is
+    /// missing (the report stages do).
+    pub fn drop_empty_series(&mut self) -> Vec<String> {
+        let empty: Vec<bool> = (0..self.series.len()).map(|k| self.marks(k).is_empty()).collect();
+        let mut dropped = Vec::new();
+        let mut k = 0;
+        self.series.retain(|s| {
+            let keep = !empty[k];
+            k += 1;
+            if !keep {
+                dropped.push(s.label.clone());
+            }
+            keep
+        });
+        dropped
+    }
+
+    /// Writes `<stem>.svg` and `<stem>.png`, returns both paths. Nothing is written, and the
+    /// error says why, when categories is empty, when a series has no mark to draw
+    /// ([`ReportError::EmptySeries`]: drop it first with [`RangeFigure::drop_empty_series`] to
+    /// draw the others), when no interval has a finite value, or on I/O errors (message names
+    /// the file).
     pub fn write(&self, stem: &Path) -> Result<Vec<PathBuf>, ReportError> {
-        super::plot::register_font()?;
         if self.categories.is_empty() {
             return Err(ReportError::NoCategories(self.title.clone()));
         }
+        if let Some(k) = (0..self.series.len()).find(|&k| self.marks(k).is_empty()) {
+            return Err(ReportError::EmptySeries { figure: self.title.clone(), series: self.series[k].label.clone() });
+        }
+        super::plot::register_font()?;
         let xr = self.x_range().ok_or_else(|| ReportError::NoData(self.title.clone()))?;
         let scale = self.png_scale.max(1);
         let (w, h) = self.svg_size();
@@ -553,6 +577,23 @@ mod tests {
         let none = RangeFigure { categories: vec![], ..sample() };
         assert!(none.write(&dir.join("none")).is_err());
         assert!(!dir.join("nan.svg").exists());
+        // One empty series beside drawn ones: refused by name, not drawn as a legend entry over
+        // nothing; dropped (and named) it leaves a figure that draws.
+        let mut mixed = sample();
+        mixed.series.push(RangeSeries {
+            label: "left arm".into(),
+            colour: 4,
+            intervals: vec![iv(0, f64::NAN, f64::NAN, 1.0, 1.0), iv(9, 1.0, 2.0, 0.0, 0.0)],
+        });
+        let e = mixed.write(&dir.join("mixed")).unwrap_err();
+        assert!(matches!(&e, ReportError::EmptySeries { series, .. } if series == "left arm"), "{e:?}");
+        assert!(!dir.join("mixed.svg").exists());
+        assert_eq!(mixed.drop_empty_series(), vec!["left arm".to_string()]);
+        assert_eq!(mixed.series.len(), 3);
+        assert!(mixed.write(&dir.join("mixed")).is_ok());
+        // Only a reference line: no data.
+        let refs = RangeFigure { series: vec![], ..sample() };
+        assert!(matches!(refs.write(&dir.join("refs")), Err(ReportError::NoData(_))));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

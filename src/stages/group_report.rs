@@ -28,27 +28,33 @@ use std::path::PathBuf;
 pub struct GroupReport;
 
 /// Bump when the group report changes.
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 
-/// Writes a range figure beside `stem` through the outputs; returns the SVG path.
-fn write_figure(fig: &RangeFigure, stem: PathBuf, out: &mut Outputs) -> Result<PathBuf, StageError> {
+/// Writes a range figure beside `stem` through the outputs, as a page figure with `caption`.
+/// Empty series follow the subject report's rule (`stages::report::figures`): dropped and named
+/// in the caption; a figure left without data is refused.
+fn write_figure(mut fig: RangeFigure, stem: PathBuf, caption: String, out: &mut Outputs) -> Result<Figure, StageError> {
+    let dropped = fig.drop_empty_series();
     for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write(s))? {
         out.write_bytes(target, &bytes)?;
     }
-    Ok(stem.with_extension("svg"))
+    Ok(Figure { svg: stem.with_extension("svg"), caption }.noting_dropped(&dropped))
 }
 
-/// Writes a line figure beside `stem` (PNG at `png_scale`) through the outputs; returns the SVG path.
+/// Writes a line figure beside `stem` (PNG at `png_scale`) through the outputs, as a page figure
+/// with `caption`; empty series as [`write_figure`].
 fn write_line(
-    fig: &crate::report::plot::LineFigure,
+    mut fig: crate::report::plot::LineFigure,
     stem: PathBuf,
     png_scale: u32,
+    caption: String,
     out: &mut Outputs,
-) -> Result<PathBuf, StageError> {
+) -> Result<Figure, StageError> {
+    let dropped = fig.drop_empty_series();
     for (target, bytes) in crate::report::draft_figure(&stem, |s| fig.write_scaled(s, png_scale))? {
         out.write_bytes(target, &bytes)?;
     }
-    Ok(stem.with_extension("svg"))
+    Ok(Figure { svg: stem.with_extension("svg"), caption }.noting_dropped(&dropped))
 }
 
 /// The files the report reads: the group tables with their CSVs (those that exist; cycle
@@ -235,14 +241,16 @@ fn build(
                 width: Width::Double,
                 png_scale: rc.png_scale,
             };
-            figures.push(Figure {
-                svg: write_figure(&fig, figure(ctx, stem), out)?,
-                caption: format!(
+            figures.push(write_figure(
+                fig,
+                figure(ctx, stem),
+                format!(
                     "Table 1 reproduced, {part}: mean over subjects of each subject's mean cycle minimum and maximum \
                      torque (bars), whiskers ±{} SD over subjects, beside the paper's mean ± SD.",
                     rc.band_sd
                 ),
-            });
+                out,
+            )?);
         }
     }
 
@@ -314,9 +322,10 @@ fn build(
             width: Width::Single,
             png_scale: rc.png_scale,
         };
-        figures.push(Figure {
-            svg: write_figure(&fig, figure(ctx, stem), out)?,
-            caption: format!(
+        figures.push(write_figure(
+            fig,
+            figure(ctx, stem),
+            format!(
                 "{} per subject (mean ± {} SD over its cycles) and over the group (mean ± {} SD over subjects), \
                  against the paper's mean (dashed).",
                 label
@@ -328,7 +337,8 @@ fn build(
                 rc.band_sd,
                 rc.band_sd
             ),
-        });
+            out,
+        )?);
     }
 
     // Validation.
@@ -557,16 +567,19 @@ fn fig5(
     }
     let refs: Vec<(String, &crate::series::TimeSeries)> = paper_motions.iter().map(|(l, t)| (l.clone(), t)).collect();
     if let Some(fig) = paper_scenario_figure(&refs, "Paper scenario: simulated lever angle over time") {
-        figures.push(Figure {
-            svg: write_line(&fig, figure(ctx, "fig5_paper"), rc.png_scale, out)?,
-            caption: format!(
+        figures.push(write_line(
+            fig,
+            figure(ctx, "fig5_paper"),
+            rc.png_scale,
+            format!(
                 "The paper's Fig. 5 reproduced: each subject's best motion of the paper scenario (no driving \
                  resistance, 1.0 s horizon, GA of 30, ±25/±20/±10 N·m) replayed for 3 s, lever angle in the \
                  paper's sign (positive = backward), beside the paper's simulated range {}° to {}° (dashed).",
                 paper::SIM_LEVER_RANGE_DEG[0],
                 paper::SIM_LEVER_RANGE_DEG[1]
             ),
-        });
+            out,
+        )?);
     }
     // The group's measured mean cycle: the mean over subjects of their mean curves and SDs, on the
     // mean of their cycle times.
@@ -577,16 +590,19 @@ fn fig5(
     if let Some(fig) =
         measured_scenario_figure(&simulated, group_measured.as_ref(), "Measured scenario: one cycle in time")
     {
-        figures.push(Figure {
-            svg: write_line(&fig, figure(ctx, "fig5_measured"), rc.png_scale, out)?,
-            caption: format!(
+        figures.push(write_line(
+            fig,
+            figure(ctx, "fig5_measured"),
+            rc.png_scale,
+            format!(
                 "The measured conditions (6° slope, 2 rad/s target speed, the subjects' own torque envelopes as \
                  limits): each subject's simulated mean cycle in time since push onset (its mean curve over its \
                  replayed cycles on its own mean cycle time), beside the measured mean ± {} SD over subjects \
                  (band) on the measured mean cycle time.",
                 rc.band_sd
             ),
-        });
+            out,
+        )?);
     }
     Ok((figures, rows))
 }

@@ -39,8 +39,32 @@ pub(super) fn commit(
     Ok(stem.with_extension("svg"))
 }
 
-fn line(out: &mut Outputs, cfg: &ReportConfig, fig: &LineFigure, stem: &Path) -> Result<PathBuf, StageError> {
-    commit(out, stem, |s| fig.write_scaled(s, cfg.png_scale))
+/// Draws a line figure with `caption` and registers its files.
+///
+/// Empty series, the report's rule (here and in the group report): a series without a finite
+/// point is dropped from its figure and named in the caption ("Not drawn, no finite values: …"),
+/// so the other series are still shown and the page says what is missing; a figure left with no
+/// data series (none, or only reference lines such as the paper's values) is refused by the
+/// writer ([`ReportError::NoData`]), and the stage fails with that error rather than show a
+/// blank figure. Figures whose data may legitimately be absent (no lever trial, no joint angles
+/// of an arm, no cycles) are skipped before they get here.
+fn line(
+    out: &mut Outputs,
+    cfg: &ReportConfig,
+    mut fig: LineFigure,
+    stem: &Path,
+    caption: String,
+) -> Result<Figure, StageError> {
+    let dropped = fig.drop_empty_series();
+    let svg = commit(out, stem, |s| fig.write_scaled(s, cfg.png_scale))?;
+    Ok(Figure { svg, caption }.noting_dropped(&dropped))
+}
+
+/// Draws a range figure with `caption` and registers its files; empty series as [`line`].
+fn range(out: &mut Outputs, mut fig: RangeFigure, stem: &Path, caption: String) -> Result<Figure, StageError> {
+    let dropped = fig.drop_empty_series();
+    let svg = commit(out, stem, |s| fig.write(s))?;
+    Ok(Figure { svg, caption }.noting_dropped(&dropped))
 }
 
 /// The distinct items in order of first appearance (the lines of a figure, in table order).
@@ -97,10 +121,10 @@ pub(super) fn lever_angle(
     let mut simulated = Series::line("simulated", pct, sm, 2);
     simulated.dashed = true;
     let has_measured = mm.iter().any(|v| v.is_finite());
+    // A lever trial may be absent (then the caption says so); the simulated curve must be
+    // there: without a simulated cycle it is dropped and the caption names it (see [`line`]).
     let mut series = if has_measured { vec![measured] } else { Vec::new() };
-    if simulated.y.iter().any(|v| v.is_finite()) {
-        series.push(simulated);
-    }
+    series.push(simulated);
     let fig = LineFigure {
         title: format!("{}: lever angle over the cycle", ctx.subject.id),
         x_label: "cycle (%)".into(),
@@ -109,9 +133,12 @@ pub(super) fn lever_angle(
         width: Width::Single,
         log_y: false,
     };
-    Ok(Figure {
-        svg: line(out, cfg, &fig, &figure(ctx, "lever_angle"))?,
-        caption: if has_measured {
+    line(
+        out,
+        cfg,
+        fig,
+        &figure(ctx, "lever_angle"),
+        if has_measured {
             format!(
                 "Lever angle over the normalised cycle (push onset to push onset): measured mean {} (band) and the \
                  simulated best motion (dashed).",
@@ -122,7 +149,7 @@ pub(super) fn lever_angle(
              measured lever trial to compare with."
                 .into()
         },
-    })
+    )
 }
 
 /// Best-so-far criterion against objective evaluations per scenario, algorithm and start, from
@@ -162,13 +189,16 @@ pub(super) fn convergence(
         width: Width::Double,
         log_y: true,
     };
-    Ok(Figure {
-        svg: line(out, cfg, &fig, &figure(ctx, "convergence"))?,
-        caption: "Optimizer convergence per scenario: best fitness so far (energy per distance with the scenario's \
+    line(
+        out,
+        cfg,
+        fig,
+        &figure(ctx, "convergence"),
+        "Optimizer convergence per scenario: best fitness so far (energy per distance with the scenario's \
                   terms, J/m; failures rank above the penalty, 1e5) against objective evaluations, per algorithm \
                   and start (solid: around the hand-tuned set; dashed: uniform random in the gene bounds)."
             .into(),
-    })
+    )
 }
 
 /// The lever angle over time in the paper's sign (degrees, positive = backward): every
@@ -209,15 +239,18 @@ pub(super) fn lever_time(
             }
         }
     }
-    Ok(Figure {
-        svg: line(out, cfg, &fig, &figure(ctx, "lever_time"))?,
-        caption: format!(
+    line(
+        out,
+        cfg,
+        fig,
+        &figure(ctx, "lever_time"),
+        format!(
             "The paper's Fig. 5 reproduced: lever angle over time in the paper's sign (degrees, positive = handle \
              tilted backward, towards the user; propel's internal angle is the opposite), the best motion of \
              every scenario replayed from its start posture, beside the paper's simulated range (−5° to 55°, \
              dashed). {measured_note}"
         ),
-    })
+    )
 }
 
 /// The tuning figure: the objective (mean ± SD over replicates) over the grid's varying
@@ -277,7 +310,7 @@ pub(super) fn tuning(
     );
     let stem = figure(ctx, "tuning");
     let title = format!("{}: {}", ctx.subject.id, short_verdict(&rec));
-    let svg = if varying.len() == 2 {
+    let drawn = if varying.len() == 2 {
         let (dx, dy) = (varying[0], varying[1]);
         let mut xs =
             unique_in_order(dims[dx].iter().map(|v| v.to_bits())).into_iter().map(f64::from_bits).collect::<Vec<_>>();
@@ -315,7 +348,7 @@ pub(super) fn tuning(
             outlines,
             width: Width::Single,
         };
-        commit(out, &stem, |st| map.write_scaled(st, cfg.png_scale))?
+        Figure { svg: commit(out, &stem, |st| map.write_scaled(st, cfg.png_scale))?, caption }
     } else {
         // x: the first varying dimension (lever length when none varies); one line per
         // combination of the others.
@@ -383,9 +416,9 @@ pub(super) fn tuning(
             width: Width::Single,
             log_y: false,
         };
-        line(out, cfg, &fig, &stem)?
+        line(out, cfg, fig, &stem, caption)?
     };
-    Ok((Some(Figure { svg, caption }), text))
+    Ok((Some(drawn), text))
 }
 
 /// The verdict in a few words for a figure title.
@@ -462,13 +495,13 @@ pub(super) fn joint_angles(
             width: Width::Single,
             log_y: false,
         };
-        figs.push(Figure {
-            svg: line(out, cfg, &fig, &figure(ctx, &format!("joint_{base}")))?,
-            caption: format!(
-                "Measured {name} angle (IK) over the normalised cycle, both arms, mean {}.",
-                pm_label(cfg.band_sd)
-            ),
-        });
+        figs.push(line(
+            out,
+            cfg,
+            fig,
+            &figure(ctx, &format!("joint_{base}")),
+            format!("Measured {name} angle (IK) over the normalised cycle, both arms, mean {}.", pm_label(cfg.band_sd)),
+        )?);
     }
     Ok(figs)
 }
@@ -531,15 +564,17 @@ pub(super) fn torque_ranges(
             width: Width::Double,
             png_scale: cfg.png_scale,
         };
-        figs.push(Figure {
-            svg: commit(out, &figure(ctx, stem), |s| fig.write(s))?,
-            caption: format!(
+        figs.push(range(
+            out,
+            fig,
+            &figure(ctx, stem),
+            format!(
                 "Range of joint torque, {part}: per arm the mean over cycles of each cycle's minimum and maximum \
                  (bar) with {} whiskers, beside the paper's Table 1 (mean ± SD over its 5 subjects; its signs are \
                  not defined, compare widths).",
                 pm_label(k).trim_start_matches("± ")
             ),
-        });
+        )?);
     }
     Ok(figs)
 }
@@ -577,10 +612,12 @@ pub(super) fn cycle_stats(
         let n_max = per_trial.iter().map(|t| t.1.len()).max().unwrap_or(0);
         let reference = paper(metric);
         if n_max > 0 && reference.is_finite() {
-            let mut r =
-                Series::line(format!("paper ({reference} {unit})"), vec![1.0, n_max as f64], vec![reference; 2], 0);
-            r.dashed = true;
-            series.push(r);
+            series.push(Series::reference(
+                format!("paper ({reference} {unit})"),
+                vec![1.0, n_max as f64],
+                vec![reference; 2],
+                0,
+            ));
         }
         if per_trial.iter().all(|t| t.1.is_empty()) {
             continue;
@@ -593,14 +630,17 @@ pub(super) fn cycle_stats(
             width: Width::Single,
             log_y: false,
         };
-        figs.push(Figure {
-            svg: line(out, cfg, &fig, &figure(ctx, stem))?,
-            caption: format!(
+        figs.push(line(
+            out,
+            cfg,
+            fig,
+            &figure(ctx, stem),
+            format!(
                 "{} per detected cycle, each trial its own line, against the paper's mean ({reference} {unit}, dashed).",
                 y_label.split(" (").next().unwrap_or(y_label).replace("push phase", "Push phase share")
             )
             .replace("cycle time", "Cycle time"),
-        });
+        )?);
     }
     Ok(figs)
 }
@@ -675,15 +715,18 @@ pub(super) fn cycle_curves(
                 width: Width::Single,
                 log_y: false,
             };
-            figs.push(Figure {
-                svg: line(out, cfg, &fig, &figure(ctx, &format!("cycle_{}_{name}", t.name)))?,
-                caption: format!(
+            figs.push(line(
+                out,
+                cfg,
+                fig,
+                &figure(ctx, &format!("cycle_{}_{name}", t.name)),
+                format!(
                     "Trial {}: {what} over the normalised cycle (push onset to push onset), mean {} over {} cycles.",
                     t.name,
                     pm_label(cfg.band_sd),
                     curves.len()
                 ),
-            });
+            )?);
         }
     }
     Ok(figs)
@@ -760,10 +803,13 @@ pub(super) fn marker_residuals(
         width: Width::Single,
         png_scale: cfg.png_scale,
     };
-    Ok(Some(Figure {
-        svg: commit(out, &figure(ctx, "marker_residuals"), |s| fig.write(s))?,
-        caption: "Inverse kinematics: RMS distance between each measured marker and its model marker over the \
+    range(
+        out,
+        fig,
+        &figure(ctx, "marker_residuals"),
+        "Inverse kinematics: RMS distance between each measured marker and its model marker over the \
                   frames where it was seen (mm), per trial."
             .into(),
-    }))
+    )
+    .map(Some)
 }

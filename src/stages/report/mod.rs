@@ -34,7 +34,7 @@ use std::path::PathBuf;
 
 pub struct ReportStage;
 
-const VERSION: u32 = 6;
+const VERSION: u32 = 7;
 
 /// The scenario the report's simulated-motion figures, exports and playback show: the one the
 /// validate stage compares with the measured motion (`[validate] scenario`).
