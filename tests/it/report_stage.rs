@@ -25,20 +25,236 @@ fn references(html: &str) -> Vec<String> {
     refs
 }
 
-/// A figure pair: well-formed SVG with data marks, PNG of `scale` × the SVG width.
-fn check_figure(dir: &Path, stem: &str, scale: u32) {
+/// A figure pair: well-formed SVG, PNG of `scale` × the SVG width; returns the SVG. What it
+/// draws is checked by [`Marks`] per figure.
+fn check_figure(dir: &Path, stem: &str, scale: u32) -> String {
     let svg =
         std::fs::read_to_string(dir.join(format!("figures/{stem}.svg"))).unwrap_or_else(|e| panic!("{stem}: {e}"));
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{stem}.svg");
     let width: u32 = svg.split("width=\"").nth(1).and_then(|s| s.split('"').next()).unwrap().parse().unwrap();
-    // Drawn data: polylines (lines, bars) or circles (points) beyond the axes' own lines.
-    let marks = svg.matches("<polyline").count() + svg.matches("<circle").count();
-    assert!(marks >= 1, "{stem}.svg has no data marks");
     let png = std::fs::read(dir.join(format!("figures/{stem}.png"))).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
     let w = u32::from_be_bytes([png[16], png[17], png[18], png[19]]);
     assert_eq!(w, scale * width, "{stem}.png width");
     assert!(png.len() > 5000, "{stem}.png is {} bytes", png.len());
+    svg
+}
+
+/// The report's palette (src/report/plot.rs PALETTE, Okabe–Ito) as the SVG writes it; the axes,
+/// ticks and frames are black (width 1) or grey, so data is told apart by colour, stroke width and
+/// number of points.
+const BLACK: &str = "#000000";
+const BLUE: &str = "#0072B2";
+const VERMILION: &str = "#D55E00";
+const GREEN: &str = "#009E73";
+
+/// One SVG element: its tag and attributes.
+struct Mark {
+    tag: String,
+    attrs: Vec<(String, String)>,
+}
+
+impl Mark {
+    fn get(&self, k: &str) -> &str {
+        self.attrs.iter().find(|(a, _)| a == k).map_or("", |(_, v)| v.as_str())
+    }
+    fn points(&self) -> Vec<(f64, f64)> {
+        self.get("points")
+            .split_whitespace()
+            .filter_map(|c| c.split_once(',').map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap())))
+            .collect()
+    }
+    fn width(&self) -> f64 {
+        self.get("stroke-width").parse().unwrap_or(0.0)
+    }
+}
+
+/// The drawn elements of a figure's SVG, by what they show.
+struct Marks {
+    stem: String,
+    all: Vec<Mark>,
+}
+
+impl Marks {
+    fn new(stem: &str, svg: &str) -> Marks {
+        let all = svg
+            .split('<')
+            .skip(1)
+            .filter_map(|el| {
+                let el = el.split('>').next()?;
+                let tag = el.split_whitespace().next()?.to_string();
+                let attrs = el
+                    .split('"')
+                    .collect::<Vec<_>>()
+                    .chunks(2)
+                    .filter(|c| c.len() == 2)
+                    .map(|c| {
+                        (c[0].trim().trim_end_matches('=').rsplit(' ').next().unwrap().to_string(), c[1].to_string())
+                    })
+                    .collect();
+                Some(Mark { tag, attrs })
+            })
+            .collect();
+        Marks { stem: stem.into(), all }
+    }
+    fn lines(&self, colour: &str) -> impl Iterator<Item = &Mark> {
+        self.all.iter().filter(move |m| m.tag == "polyline" && m.get("stroke") == colour)
+    }
+    /// Points of the data lines in `colour`, summed over the dashes of a dashed line: thin
+    /// polylines (1 px; the legend's sample is 2 px wide). Not for black, the axes' colour.
+    fn line_points(&self, colour: &str) -> usize {
+        assert_ne!(colour, BLACK, "dashes are told from the axes by colour");
+        self.lines(colour).filter(|m| m.width() == 1.0).map(|m| m.points().len()).sum()
+    }
+    /// Points of the longest thin (1 px) polyline in `colour`; axes and ticks have 2.
+    fn longest_line(&self, colour: &str) -> usize {
+        self.lines(colour).filter(|m| m.width() == 1.0).map(|m| m.points().len()).max().unwrap_or(0)
+    }
+    /// Points of the largest translucent band (filled polygon) in `colour`.
+    fn band_points(&self, colour: &str) -> usize {
+        self.all
+            .iter()
+            .filter(|m| m.tag == "polygon" && m.get("fill") == colour)
+            .map(|m| m.points().len())
+            .max()
+            .unwrap_or(0)
+    }
+    /// Filled circles in `colour`.
+    fn circles(&self, colour: &str) -> usize {
+        self.all.iter().filter(|m| m.tag == "circle" && m.get("fill") == colour).count()
+    }
+    /// Thick horizontal bars in `colour` (range figures: bars are > 1 px, whiskers and axes 1 px),
+    /// the legend's sample included.
+    fn bars(&self, colour: &str) -> usize {
+        self.lines(colour)
+            .filter(|m| m.width() > 1.0)
+            .filter(|m| {
+                let p = m.points();
+                p.len() == 2 && p[0].1 == p[1].1 && p[0].0 != p[1].0
+            })
+            .count()
+    }
+    /// A solid data line of at least `n` points in `colour`, with a band when `band`.
+    fn solid(&self, colour: &str, n: usize, band: bool) {
+        let got = self.longest_line(colour);
+        assert!(got >= n, "{}: a {colour} line of {got} points, {n} expected", self.stem);
+        if band {
+            let b = self.band_points(colour);
+            assert!(b >= 2 * n, "{}: a {colour} band of {b} points, {} expected", self.stem, 2 * n);
+        }
+    }
+    /// A dashed data line: at least `n` points over its dashes in `colour`.
+    fn dashed(&self, colour: &str, n: usize) {
+        let got = self.line_points(colour);
+        assert!(got >= n, "{}: {got} points of dashed {colour} line, {n} expected", self.stem);
+    }
+    /// `n` bars in `colour` (one per category with data) besides the legend's.
+    fn bar_series(&self, colour: &str, n: usize) {
+        let got = self.bars(colour);
+        assert!(got > n, "{}: {got} {colour} bars (legend included), {n} data bars expected", self.stem);
+    }
+}
+
+/// Finite values of a float column.
+fn finite(t: &propel::tables::Table, col: &str) -> usize {
+    t.floats(col).unwrap_or_else(|| panic!("no {col}")).iter().filter(|v| v.is_finite()).count()
+}
+
+/// What each subject figure must draw, from the stage outputs it is drawn from (counts, not the
+/// figure code's own values): every series as its own marks, apart from the axes.
+fn check_subject_marks(d: &Path, s: &str, figs: &[String]) {
+    let dir = d.join("reports").join(s);
+    let cfg = propel::config::Config::load(&d.join("pipeline.toml")).unwrap();
+    let subject = cfg.subject(s).unwrap();
+    let marks = |f: &str| Marks::new(f, &check_figure(&dir, f, 3));
+    let points = cfg.report.curve_points;
+    for f in figs {
+        let m = marks(f);
+        match f.as_str() {
+            // Measured mean (black, band) and the simulated mean (vermilion, dashed) over the cycle.
+            "lever_angle" => {
+                m.solid(BLACK, points, true);
+                m.dashed(VERMILION, points / 3);
+            }
+            // Right arm solid blue and left arm dashed vermilion, each with its band.
+            j if j.starts_with("joint_") => {
+                m.solid(BLUE, points, true);
+                m.dashed(VERMILION, points / 3);
+                assert!(m.band_points(VERMILION) >= 2 * points, "{f}: left arm band");
+            }
+            // The measured trial (black) and both scenarios' best motions (blue: paper,
+            // vermilion: measured) over their replay at 100 Hz.
+            "lever_time" => {
+                let n = (cfg.optimize.replay_s * 100.0) as usize;
+                m.solid(BLACK, n / 2, false);
+                m.solid(BLUE, n, false);
+                m.solid(VERMILION, n, false);
+            }
+            // One best-so-far line per scenario, algorithm and start: paper GA, measured GA and
+            // CMA-ES, each over its generations.
+            "convergence" => {
+                for c in [BLUE, VERMILION, GREEN] {
+                    m.solid(c, 3, false);
+                }
+            }
+            // Per propulsion trial its cycles as points in its colour (the paper's value is a
+            // reference line, not counted).
+            "cycle_time" | "push_share" => {
+                for (k, t) in subject.propulsion_trials().enumerate() {
+                    let c = propel::tables::Table::read_parquet(
+                        &d.join(format!("derived/{s}/cycles/{}.cycles.parquet", t.name)),
+                    )
+                    .unwrap();
+                    let n = finite(&c, if f == "cycle_time" { "cycle_time_s" } else { "push_percent" });
+                    let colour = [BLUE, VERMILION, GREEN][k];
+                    assert!(n >= 2, "{s} {}: {n} cycles", t.name);
+                    assert_eq!(m.circles(colour), n, "{f}: {colour} points of trial {}", t.name);
+                    m.solid(colour, n, false);
+                }
+            }
+            // Per arm one bar per joint of the part (its torque range), and the paper's (black).
+            "torque_ranges_shoulder" | "torque_ranges_distal" => {
+                let n = if f.ends_with("shoulder") { 3 } else { 4 };
+                for c in [BLUE, VERMILION, BLACK] {
+                    m.bar_series(c, n);
+                }
+            }
+            // Per marker trial one bar per marker with a residual.
+            "marker_residuals" => {
+                for (k, t) in subject.marker_trials().enumerate() {
+                    let r: serde_json::Value = serde_json::from_slice(
+                        &std::fs::read(d.join(format!("derived/{s}/ik/{}.report.json", t.name))).unwrap(),
+                    )
+                    .unwrap();
+                    let n = r["markers"]
+                        .as_object()
+                        .unwrap()
+                        .values()
+                        .filter(|x| x["rms_residual_m"].as_f64().is_some_and(|v| v > 0.0))
+                        .count();
+                    assert!(n >= 10, "{s} {}: {n} markers", t.name);
+                    m.bar_series([BLUE, VERMILION, GREEN][k], n);
+                }
+            }
+            // The tuning figure over lever length: the valid settings' mean line with a point
+            // each (blue), the current chair's square (black, legend included).
+            "tuning" => {
+                let t =
+                    propel::tables::Table::read_parquet(&d.join(format!("derived/{s}/tune/settings.parquet"))).unwrap();
+                let valid = t.floats("valid").unwrap().iter().filter(|v| **v == 1.0).count();
+                assert!(valid >= 2, "{s}: {valid} valid settings");
+                assert_eq!(m.circles(BLUE), valid, "{f}: one point per valid setting");
+                m.solid(BLUE, valid, false);
+                let squares = m
+                    .all
+                    .iter()
+                    .filter(|e| e.tag == "rect" && e.get("stroke") == BLACK && e.get("width") == "8")
+                    .count();
+                assert!(squares >= 2, "{f}: {squares} current-chair squares");
+            }
+            other => panic!("{other}: no check of its marks"),
+        }
+    }
 }
 
 fn check_page(dir: &Path, min_refs: usize) -> String {
@@ -68,7 +284,7 @@ fn reports_exports_and_playback_of_the_sample() {
     let d = sample_project("report");
     let o = pipeline(&d, &["run"]);
     assert!(o.status.success(), "{}", text(&o));
-    let subject_figs: Vec<String> = ["lever_angle", "convergence", "tuning", "torque_ranges_shoulder"]
+    let subject_figs: Vec<String> = ["lever_angle", "lever_time", "convergence", "tuning", "torque_ranges_shoulder"]
         .into_iter()
         .chain(["torque_ranges_distal", "cycle_time", "push_share", "marker_residuals"])
         .map(String::from)
@@ -80,8 +296,10 @@ fn reports_exports_and_playback_of_the_sample() {
         let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
         for f in &subject_figs {
             assert!(md.contains(&format!("figures/{f}.svg")), "{s}: report.md lacks {f}");
-            check_figure(&dir, f, 3);
         }
+        check_subject_marks(&d, s, &subject_figs);
+        // Every series of the shipped sample has data: no caption names one left out.
+        assert!(!md.contains("Not drawn"), "{s}: {md}");
     }
 
     // The tuning figure: the verdict of recommendation.json on the page, the current chair marked,
@@ -121,9 +339,38 @@ fn reports_exports_and_playback_of_the_sample() {
     // The group report: Table 1 and the cycle statistics beside the paper's values.
     let g = d.join("reports/group");
     let html = check_page(&g, 8);
-    for f in ["table1_shoulder", "table1_distal", "cycle_time", "push_share"] {
-        check_figure(&g, f, 3);
+    let n_sub = 2;
+    for f in ["table1_shoulder", "table1_distal", "cycle_time", "push_share", "fig5_paper", "fig5_measured"] {
+        let m = Marks::new(f, &check_figure(&g, f, 3));
+        match f {
+            // Per arm one bar per joint (mean over subjects), and the paper's (black).
+            "table1_shoulder" | "table1_distal" => {
+                let n = if f.ends_with("shoulder") { 3 } else { 4 };
+                for c in [BLUE, VERMILION, BLACK] {
+                    m.bar_series(c, n);
+                }
+            }
+            // A point per subject (blue) and the group's (vermilion), each with the legend's.
+            "cycle_time" | "push_share" => {
+                assert_eq!(m.circles(BLUE), n_sub + 1, "{f}: subject points");
+                assert_eq!(m.circles(VERMILION), 2, "{f}: group point");
+            }
+            // Each subject's paper-scenario best motion over its replay (100 Hz).
+            "fig5_paper" => {
+                let cfg = propel::config::Config::load(&d.join("pipeline.toml")).unwrap();
+                let n = (cfg.optimize.replay_s * 100.0) as usize;
+                m.solid(BLUE, n, false);
+                m.solid(VERMILION, n, false);
+            }
+            // The measured group mean with its band (black) and each subject's simulated mean cycle.
+            _ => {
+                m.solid(BLACK, 101, true);
+                m.solid(BLUE, 101, false);
+                m.solid(VERMILION, 101, false);
+            }
+        }
     }
+    assert!(!html.contains("Not drawn"), "the group report left a series out");
     for needle in [
         "Shoulder elevation (shoulder_elv)",
         "-143.0 ± 27.0 ~ 83.0 ± 17.0",
