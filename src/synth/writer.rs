@@ -102,6 +102,13 @@ fn rlever(setup: &Setup, theta: f64) -> V3 {
 
 /// The `[optimize]` and `[tune]` sections of the sample's pipeline.toml (`paper`: the full
 /// budget of the built-in scenarios; else a quick budget for tests, set per scenario).
+///
+/// The quick budget is the smallest that still gives valid motion in the measured scenario
+/// (the one validate compares and tune sweeps): its horizon must hold a complete cycle (the
+/// start counts as a push onset, `min_cycles = 1` needs the next before the horizon ends), and
+/// the searched gaits cycle in 0.42-0.50 s, so 0.4 s left every tune setting invalid and 0.5 s
+/// passes by 0.01 s; 0.6 s. The replay must hold a complete cycle after validate's 0.5 s
+/// start-up: 1.0 s gave none (0 simulated cycles, NaN metrics), 1.5 s one; 2.0 s.
 pub(super) fn optimize_sections(paper: bool) -> String {
     let (replay, levers, tune_budget) = if paper {
         (
@@ -110,7 +117,7 @@ pub(super) fn optimize_sections(paper: bool) -> String {
             "population = 16              # per search (the paper's GA: 30 x 100)\ngenerations = 12\n",
         )
     } else {
-        (1.0, "[0.33, 0.43]", "generations = 2\n")
+        (2.0, "[0.33, 0.43]", "generations = 2\n")
     };
     let scenarios = if paper {
         "# The built-in scenarios as they are (src/optim/scenario.rs has their settings).\n".to_string()
@@ -121,7 +128,7 @@ pub(super) fn optimize_sections(paper: bool) -> String {
          init = \"hand_tuned\"\n\
          ga = { population = 8, generations = 3 }\n\n\
          [optimize.scenario.measured]\n\
-         horizon_s = 0.4\n\
+         horizon_s = 0.6\n\
          init = \"hand_tuned\"\n\
          algorithms = [\"ga\", \"cmaes\"]\n\
          objective = { min_cycles = 1 }\n\

@@ -1,7 +1,9 @@
 //! The optimize and tune stages on the small generated sample (quick budget: per scenario GA 8 x 3
-//! generations, in the measured scenario CMA-ES with the same budget, 0.4 s horizon; tune over 2 lever lengths +
+//! generations, in the measured scenario CMA-ES with the same budget; horizon 0.4 s (paper) and 0.6 s
+//! (measured: the shortest that holds a complete cycle of the searched gaits); tune over 2 lever lengths +
 //! the subject's own, 3 replicates of GA 8 x 2 generations each, under the measured scenario), run by the binary
-//! with 1 and then 2 worker threads.
+//! with 1 and then 2 worker threads. The shipped test budget must give a verdict: the current chair and at
+//! least one other setting valid in every replicate.
 
 use crate::util::{sample_project, text};
 use std::path::Path;
@@ -137,6 +139,17 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
     let mean: Vec<f64> = rows.iter().map(|r| num(r, "objective_mean")).collect();
     let best = (0..3).filter(|&i| valid[i]).min_by(|&i, &j| mean[i].total_cmp(&mean[j]));
     assert_eq!(recj["budget"]["total_evaluations"], 180, "{recj}");
+    // Valid = every replicate propelled the chair and completed a cycle: the current chair and
+    // at least one other setting, so there is something to compare.
+    let valid_reps: Vec<f64> = rows.iter().map(|r| num(r, "valid_replicates")).collect();
+    assert!(valid[2] && valid_reps[2] == 3.0, "the current chair is invalid: {valid_reps:?}\n{recj}");
+    assert!(valid[..2].iter().any(|v| *v), "no other setting is valid: {valid_reps:?}\n{recj}");
+    for (i, r) in rows.iter().enumerate().filter(|(i, _)| valid[*i]) {
+        let (o, c) = (num(r, "objective_mean"), num(r, "criterion_mean"));
+        // A valid setting's objective is below the failure penalty (1e5) and at least its
+        // criterion I (the speed terms are ≥ 0).
+        assert!(o.is_finite() && o < 1e5 && c > 0.0 && o >= c - 1e-9 * c, "{i}: objective {o}, I {c}");
+    }
     match recj["verdict"]["verdict"].as_str().unwrap() {
         "better" => {
             let b = best.unwrap();
@@ -149,7 +162,7 @@ fn optimize_and_tune_are_reproducible_across_thread_counts_and_replayable() {
             assert!(b == 2 || num(&rows[b], "objective_diff_hi") >= 0.0, "{recj}");
             assert_eq!(recj["verdict_text"], "no setting is better than the current chair at this budget");
         }
-        v => assert!(v == "none_valid" || v == "current_invalid", "{recj}"),
+        v => panic!("verdict {v}: the shipped test budget must give a comparison\n{recj}"),
     }
 
     // Same seed, 2 threads, everything recomputed: identical bytes.

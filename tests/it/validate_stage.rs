@@ -2,9 +2,10 @@
 //! `pipeline run --stage validate` runs everything upstream (ingest .. envelopes, and optimize
 //! with the test sample's quick budget), then validate; the group writes its validation table;
 //! a second run does nothing. The measured rows are checked against the cycles stage's own
-//! statistics and the sample's ground truth; the simulated rows only for consistency (a quick
-//! search and a short replay need not give a full cycle after the start-up: then they are NaN
-//! and `cycles_found` is 0).
+//! statistics and the sample's ground truth. The simulated side must be there: the test
+//! sample's budget (src/synth/writer.rs) is the smallest that gives valid motion, so every
+//! compared trial has at least one complete simulated cycle after the start-up, with finite
+//! metrics (cycle time, push share, lever range and shape) within physical bounds.
 
 use crate::util::{pipeline, sample_project, text};
 use propel::config::Config;
@@ -59,12 +60,20 @@ fn validate_stage_on_a_generated_sample() {
         assert_eq!(j["cycles_found"]["simulated"].as_f64().unwrap(), n);
         assert_eq!(j["lever_length_source"], LEVER_LENGTH_META);
         assert!((j["lever_length_m"].as_f64().unwrap() - s.handle_distance_m).abs() < 1e-12);
-        if n == 0.0 {
-            assert!(value(&t, "cycle_time_s", "simulated").is_nan());
-        } else {
-            assert!(value(&t, "cycle_time_s", "simulated") > 0.0);
-            assert!(value(&t, "lever_shape_correlation", "difference").abs() <= 1.0);
-        }
+        // A simulated cycle after the start-up, and its metrics finite: a cycle shorter than the
+        // replay after the 0.5 s start-up, a push inside the cycle, a lever that moves.
+        assert!(n >= 1.0, "{}: {n} simulated cycles", s.id);
+        let replay = cfg.optimize.replay_s;
+        let ct = value(&t, "cycle_time_s", "simulated");
+        assert!(ct > 0.1 && ct < replay - cfg.validate.skip_initial_s, "{}: simulated cycle {ct} s", s.id);
+        let push = value(&t, "push_percent", "simulated");
+        assert!(push > 0.0 && push < 100.0, "{}: push {push} %", s.id);
+        let range = value(&t, "lever_angle_range", "simulated");
+        assert!(range.is_finite() && range > 0.0, "{}: lever range {range}", s.id);
+        let r = value(&t, "lever_shape_correlation", "difference");
+        assert!(r.is_finite() && r.abs() <= 1.0, "{}: r {r}", s.id);
+        assert!(value(&t, "lever_shape_rmse_rad", "difference").is_finite(), "{}", s.id);
+        assert_eq!(j["cycle_time_s"]["simulated"].as_f64(), Some(ct), "{}", s.id);
         let md = std::fs::read_to_string(validate::table_md(&ctx)).unwrap();
         assert!(md.contains("| lever_angle_range | ° |"), "{md}");
         eprintln!("{}: simulated cycles {n}\n{md}", s.id);
