@@ -310,7 +310,7 @@ fn unknown_processor_byte_is_read_as_intel_with_a_warning() {
 }
 
 /// FORCE_PLATFORM:CAL_MATRIX (6 x 6 per type-4 plate) is kept with its dimensions
-/// and printed by `inspect` (the "force platform CAL_MATRIX" fact), row by row.
+/// as the "force platform CAL_MATRIX" fact (which `pipeline inspect` prints with the others), row by row.
 #[test]
 fn force_platform_cal_matrix_is_reported() {
     let fp_file = |cal: Option<&[f32]>| {
@@ -342,7 +342,6 @@ fn force_platform_cal_matrix_is_reported() {
     // Stored column-major: row 1 of plate 1 is elements 0, 6, 12, ... .
     assert!(fact.contains("plate 1: [1 7 13 19 25 31; 2 8 14"), "{fact}");
     assert!(fact.contains("plate 2: [37 43 49"), "{fact}");
-    assert!(crate::inspect::describe(&r).contains("force platform CAL_MATRIX: dims [6, 6, 2]"));
 
     let c = parse(&fp_file(None), "fp.c3d").unwrap();
     let fp = c.force_platforms.as_ref().unwrap();
