@@ -226,42 +226,32 @@ fn pipeline_dynamics_reproduces_every_reference_file() {
             }
             csv += &(row.join(",") + "\n");
         }
-        let (inp, out) = (dir.join("states.csv"), dir.join("out.csv"));
-        std::fs::write(&inp, csv).unwrap();
         let urdf_path = reference_dir().join(format!("{stem}.urdf"));
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
-            .args(["dynamics", "--urdf"])
-            .arg(&urdf_path)
-            .arg("--states")
-            .arg(&inp)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        let summary = String::from_utf8_lossy(&o.stdout).to_string();
-        assert!(o.status.success(), "{summary}{}", String::from_utf8_lossy(&o.stderr));
+        let (head, cols, summary) = run_dynamics_csv(&urdf_path, &dir, "states", &csv);
         assert!(summary.contains(&format!("{} states", states.len())), "{summary}");
-        let text = std::fs::read_to_string(&out).unwrap();
-        let mut lines = text.lines();
-        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
         assert_eq!(head.len(), 1 + 3 * n + n * n);
-        let col = |name: &str| head.iter().position(|h| *h == name).unwrap_or_else(|| panic!("column {name}"));
+        let col = |name: &str| cols.get(name).unwrap_or_else(|| panic!("column {name}"));
         let mut errs = Errors::default();
-        for (s, (st, line)) in states.iter().zip(lines).enumerate() {
-            let v: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
-            let pick = |p: &str| names.iter().map(|j| v[col(&format!("{p}.{j}"))]).collect::<Vec<f64>>();
+        for (s, st) in states.iter().enumerate() {
+            let pick = |p: &str| names.iter().map(|j| col(&format!("{p}.{j}"))[s]).collect::<Vec<f64>>();
             errs.check(&stem, "rnea", s, &pick("rnea"), &nums(&st["rnea"]));
             errs.check(&stem, "aba", s, &pick("aba"), &nums(&st["aba"]));
             errs.check(&stem, "gravity", s, &pick("gravity"), &nums(&st["gravity"]));
-            let m: Vec<f64> = (0..n * n).map(|k| v[col(&format!("m.{}.{}", names[k / n], names[k % n]))]).collect();
+            let m: Vec<f64> = (0..n * n).map(|k| col(&format!("m.{}.{}", names[k / n], names[k % n]))[s]).collect();
             errs.check(&stem, "crba", s, &m, &nums(&st["crba"]));
         }
         std::fs::remove_dir_all(&dir).ok();
     }
 }
 
-/// Runs `pipeline dynamics` on a CSV text; the output as column name -> values.
-fn run_dynamics_csv(urdf: &Path, dir: &Path, name: &str, csv: &str) -> (Vec<String>, BTreeMap<String, Vec<f64>>) {
+/// Runs `pipeline dynamics` on a CSV text; the output's header, its columns as name -> values and
+/// the command's summary (stdout).
+fn run_dynamics_csv(
+    urdf: &Path,
+    dir: &Path,
+    name: &str,
+    csv: &str,
+) -> (Vec<String>, BTreeMap<String, Vec<f64>>, String) {
     let (inp, out) = (dir.join(format!("{name}.csv")), dir.join(format!("{name}.out.csv")));
     std::fs::write(&inp, csv).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
@@ -273,7 +263,8 @@ fn run_dynamics_csv(urdf: &Path, dir: &Path, name: &str, csv: &str) -> (Vec<Stri
         .arg(&out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let summary = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(o.status.success(), "{summary}{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&out).unwrap();
     let mut lines = text.lines();
     let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
@@ -283,7 +274,7 @@ fn run_dynamics_csv(urdf: &Path, dir: &Path, name: &str, csv: &str) -> (Vec<Stri
             cols.get_mut(h).unwrap().push(c.parse().unwrap());
         }
     }
-    (head, cols)
+    (head, cols, summary)
 }
 
 #[test]
@@ -322,8 +313,8 @@ fn pipeline_dynamics_names_its_outputs_by_joint_in_any_input_order() {
     };
     let dir = crate::util::scratch("dyn-names");
     let natural: Vec<usize> = (0..n).collect();
-    let (head_a, a) = run_dynamics_csv(&urdf_path, &dir, "natural", &csv(&natural));
-    let (head_b, b) = run_dynamics_csv(&urdf_path, &dir, "permuted", &csv(&perm));
+    let (head_a, a, _) = run_dynamics_csv(&urdf_path, &dir, "natural", &csv(&natural));
+    let (head_b, b, _) = run_dynamics_csv(&urdf_path, &dir, "permuted", &csv(&perm));
     // Every quantity per joint, and M per pair of joints, by name.
     let mut want = vec!["time".to_string()];
     for q in ["rnea", "aba", "gravity"] {
