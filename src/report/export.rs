@@ -28,14 +28,7 @@ fn columns<'a>(ts: &'a TimeSeries, prefix: &str) -> Vec<(&'a str, &'a [f64])> {
 /// A `.mot` of the `q.<joint>` channels of `ts` (rad → degrees, `inDegrees=yes`); None when `ts`
 /// has none.
 pub fn angles_mot(name: &str, ts: &TimeSeries) -> Option<String> {
-    let cols = columns(ts, "q.");
-    if cols.is_empty() {
-        return None;
-    }
-    let deg: Vec<(&str, Vec<f64>)> =
-        cols.iter().map(|(j, v)| (*j, v.iter().map(|x| x.to_degrees()).collect())).collect();
-    let refs: Vec<(&str, &[f64])> = deg.iter().map(|(j, v)| (*j, v.as_slice())).collect();
-    Some(write_mot(name, true, &ts.times(), &refs))
+    degrees_mot(name, ts, 0..ts.len)
 }
 
 /// The longest run of consecutive rows in which every column is finite (the first such run on a
@@ -61,8 +54,16 @@ pub fn longest_finite_run(columns: &[&[f64]], rows: usize) -> std::ops::Range<us
 
 /// [`angles_mot`] over the rows `rows` only (e.g. a [`longest_finite_run`]).
 pub fn angles_mot_rows(name: &str, ts: &TimeSeries, rows: std::ops::Range<usize>) -> Option<String> {
+    if rows.is_empty() {
+        return None;
+    }
+    degrees_mot(name, ts, rows)
+}
+
+/// The `q.<joint>` channels of `ts` over `rows`, rad → degrees, as a `.mot`; None without any.
+fn degrees_mot(name: &str, ts: &TimeSeries, rows: std::ops::Range<usize>) -> Option<String> {
     let cols = columns(ts, "q.");
-    if cols.is_empty() || rows.is_empty() {
+    if cols.is_empty() {
         return None;
     }
     let deg: Vec<(&str, Vec<f64>)> =

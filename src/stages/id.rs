@@ -119,14 +119,22 @@ fn opensim_files(
 ) -> Result<(), StageError> {
     use crate::report::export::{angles_mot_rows, external_loads, longest_finite_run};
     use crate::series::Samples;
-    let ts = crate::parquet_io::read_timeseries(torques_tmp)?;
+    // Only the channels the files need: the angles and the hand loads.
+    let header = crate::parquet_io::read_header(torques_tmp)?;
+    let wanted: Vec<&str> = header
+        .channels
+        .iter()
+        .map(|c| c.name.as_str())
+        .filter(|n| n.starts_with("q.") || n.starts_with("hand_force_") || n.starts_with("hand_moment_"))
+        .collect();
+    let ts = crate::parquet_io::read_channels(torques_tmp, &wanted)?;
     // One gap-free run of the angles and of every known hand load (OpenSim stops at a NaN row).
     let mut cols: Vec<&[f64]> = Vec::new();
     let mut split: Vec<Vec<f64>> = Vec::new();
     for c in &ts.channels {
         match &c.samples {
             Samples::Scalar(v) if c.name.starts_with("q.") => cols.push(v),
-            Samples::Point(p) if c.name.starts_with("hand_") && p.iter().any(|x| x[0].is_finite()) => {
+            Samples::Point(p) if p.iter().any(|x| x[0].is_finite()) => {
                 split.extend((0..3).map(|k| p.iter().map(|x| x[k]).collect::<Vec<f64>>()));
             }
             _ => {}
