@@ -68,6 +68,22 @@ fn nums(v: &Value) -> Vec<f64> {
     v.as_array().expect("array").iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect()
 }
 
+/// (q, qd, qdd) in the model's joint order (rad, rad/s, rad/s²).
+type State = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// The states CSV of the script's `states` command: `q.<joint>`, `qd.<joint>`, `qdd.<joint>`.
+fn write_states(path: &Path, names: &[String], states: &[State]) {
+    let header: Vec<String> =
+        ["q.", "qd.", "qdd."].iter().flat_map(|p| names.iter().map(move |j| format!("{p}{j}"))).collect();
+    let mut csv = header.join(",") + "\n";
+    for (q, qd, qdd) in states {
+        let row: Vec<String> = q.iter().chain(qd).chain(qdd).map(|v| format!("{v:?}")).collect();
+        csv.push_str(&row.join(","));
+        csv.push('\n');
+    }
+    std::fs::write(path, csv).unwrap();
+}
+
 /// FK of every marker, M(q) and RNEA at 200 random states inside the joint limits, propel vs
 /// OpenSim on the model stage's .osim of the same subject.
 #[test]
@@ -78,23 +94,15 @@ fn opensim_fk_mass_matrix_and_inverse_dynamics_match_propel() {
     let names: Vec<String> = model.joint_names().map(str::to_string).collect();
     let n = names.len();
     let mut rng = ChaCha8Rng::seed_from_u64(17);
-    let mut csv = String::new();
-    let header: Vec<String> =
-        ["q.", "qd.", "qdd."].iter().flat_map(|p| names.iter().map(move |j| format!("{p}{j}"))).collect();
-    csv.push_str(&header.join(","));
-    csv.push('\n');
     let mut states = Vec::new();
     for _ in 0..200 {
         let q: Vec<f64> = model.joints().iter().map(|j| rng.random_range(j.limits.lower..j.limits.upper)).collect();
         let qd: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
         let qdd: Vec<f64> = (0..n).map(|_| rng.random_range(-10.0..10.0)).collect();
-        let row: Vec<String> = q.iter().chain(&qd).chain(&qdd).map(|v| format!("{v:?}")).collect();
-        csv.push_str(&row.join(","));
-        csv.push('\n');
         states.push((q, qd, qdd));
     }
     let states_csv = dir.join("states.csv");
-    std::fs::write(&states_csv, csv).unwrap();
+    write_states(&states_csv, &names, &states);
     let r = opensim(&[Path::new("states"), &mdir.join("model.osim"), &states_csv]);
     let coords: Vec<String> =
         r["coordinates"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
@@ -426,19 +434,11 @@ fn opensim_recomputes_the_sample_truth_and_measures_the_pipeline_against_it() {
     let rec = propel::parquet_io::read_timeseries(&dir.join("derived/S01/ingest/propulsion.markers.parquet")).unwrap();
     assert_eq!(rec.len, truth.len, "truth and markers share the marker clock");
     let frames: Vec<usize> = (0..truth.len).step_by(10).collect();
-    let mut csv = String::new();
-    let header: Vec<String> =
-        ["q.", "qd.", "qdd."].iter().flat_map(|p| names.iter().map(move |j| format!("{p}{j}"))).collect();
-    csv.push_str(&header.join(","));
-    csv.push('\n');
-    for &i in &frames {
-        let row: Vec<String> =
-            tq.iter().map(|q| format!("{:?}", q[i])).chain((0..2 * names.len()).map(|_| "0".into())).collect();
-        csv.push_str(&row.join(","));
-        csv.push('\n');
-    }
+    let zeros = vec![0.0; names.len()];
+    let still: Vec<State> =
+        frames.iter().map(|&i| (tq.iter().map(|q| q[i]).collect(), zeros.clone(), zeros.clone())).collect();
     let states_csv = w.join("truth_states.csv");
-    std::fs::write(&states_csv, csv).unwrap();
+    write_states(&states_csv, &names, &still);
     let r = opensim(&[Path::new("states"), &osim, &states_csv]);
     let out = r["states"].as_array().unwrap();
     eprintln!("sample markers vs OpenSim FK of the truth angles: marker | RMS distance (mm) | frames");
