@@ -412,7 +412,8 @@ fn dispatch(cli: Cli) -> i32 {
                 }
                 "ik" => crate::bench::ik::bench_ik(&urdf, &ik_csv),
                 "measure" => crate::bench::bench_measure(&dir, minutes),
-                "sim" => crate::bench::bench_sim(iters.min(100_000)),
+                "sim" => crate::bench::bench_sim(iters.min(100_000))
+                    .and_then(|a| Ok(format!("{a}\n{}", crate::bench::bench_sim_batched(iters.min(100_000))?))),
                 "ingest" => crate::bench::bench_ingest(&dir, minutes, rate_hz, markers),
                 "dynamics" => crate::bench::dynamics::bench_dynamics(&urdf, iters),
                 _ => crate::bench::bench_noop(&cli.config, repeats),

@@ -19,6 +19,7 @@ pub mod paper;
 pub mod parquet_io;
 pub mod preprocess;
 pub mod readers;
+pub mod real;
 pub mod report;
 pub mod series;
 pub mod settings;

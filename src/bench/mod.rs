@@ -331,6 +331,43 @@ pub fn bench_sim(steps: usize) -> Result<String, BenchError> {
     ))
 }
 
+/// `bench sim`, batched: the step of [`bench_sim`] for a lane batch of [`crate::real::LANES`]
+/// copies of the hand-tuned simulation ([`crate::sim::batch`]), timed over `steps` steps, 7
+/// repeats: RESULT line `sim_step_batched` (ns per individual and step: the batch's step time
+/// over the lane count).
+pub fn bench_sim_batched(steps: usize) -> Result<String, BenchError> {
+    use crate::real::LANES;
+    use crate::sim::{batch, controller, plant, run};
+    let (model, params) = crate::sim::chair::sample_seating(1.710, 57.6, 0.375)?;
+    let mut pl = plant::Plant::new(&model, params.clone())?;
+    let (cp, start) = run::hand_tuned(&mut pl, &model)?;
+    let mut pb = batch::PlantBatch::new(plant::Plant::new(&model, params)?);
+    let mut times = Vec::new();
+    let mut sink = 0.0;
+    for _ in 0..7 {
+        let c = controller::Controller::new(&model, cp.clone())?;
+        let mut cb = batch::ControllerBatch::new(std::array::from_fn(|_| c.clone()));
+        let mut st: [plant::PlantState; LANES] = std::array::from_fn(|_| start.clone());
+        let mut obs = [(); LANES];
+        let t = Instant::now();
+        let res = batch::run_steps_batch(&mut pb, &mut cb, &mut st, &start, steps.max(1), &mut obs);
+        times.push(t.elapsed().as_nanos() as f64 / (steps.max(1) * LANES) as f64);
+        for r in res {
+            r?;
+        }
+        sink += st[0].distance;
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(format!(
+        "RESULT|propel|arms14_lever|sim_step_batched|{:.1}|{:.1}|ns|the sim_step of {LANES} individuals in lockstep (lane batch), per \
+         individual and step, {} steps x 7 (distance {:.2} m)",
+        times[times.len() / 2],
+        times[0],
+        steps,
+        sink / 7.0
+    ))
+}
+
 /// `bench noop`: median wall time of `pipeline run` with nothing to do.
 pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, BenchError> {
     run_child(config, &["run", "--quiet"])?;
@@ -383,10 +420,36 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
     if sigma0 > 0.0 {
         cm.sigma0 = sigma0.min(1.0);
     }
-    let search = Search::new(alg, 1, ga, cm, init);
-    let t = Instant::now();
-    let out = crate::optim::setup::run_search(&problem, search, |_| Ok::<(), BenchError>(()))?;
-    let wall = t.elapsed().as_secs_f64();
+    // The same search twice: the scalar evaluator (the reference) and the lane batches; the
+    // searches must agree bit for bit, so only the time differs.
+    use crate::optim::setup::{Evaluator, run_search_with};
+    let mut lines = Vec::new();
+    let mut walls = Vec::new();
+    let mut outcomes = Vec::new();
+    for (evaluator, tag) in [(Evaluator::Scalar, "scalar"), (Evaluator::Batched, "batched")] {
+        let search = Search::new(alg, 1, ga.clone(), cm.clone(), init.clone());
+        let t = Instant::now();
+        let out = run_search_with(&problem, search, evaluator, |_| Ok::<(), BenchError>(()))?;
+        let wall = t.elapsed().as_secs_f64();
+        let evals = out.search.evaluations();
+        lines.push(format!(
+            "{tag:>7}: {} evaluations of 1.0 s at 1 ms on {} threads: {wall:.2} s wall, {:.0} evaluations/s ({:.2} ms per \
+             evaluation per thread)\n\
+             RESULT|propel|arms14_lever|optimize_paper_{}{}|{wall:.3}|{wall:.3}|s|paper setting: 30 x {generations} generations x 1 s at 1 ms, {tag} evaluator",
+            evals,
+            rayon::current_num_threads(),
+            evals as f64 / wall,
+            1e3 * wall * rayon::current_num_threads() as f64 / evals.max(1) as f64,
+            alg.name(),
+            if evaluator == Evaluator::Scalar { "_scalar" } else { "" },
+        ));
+        walls.push(wall);
+        outcomes.push(out);
+    }
+    let (scalar, out) = (&outcomes[0], &outcomes[1]);
+    if scalar.search != out.search {
+        return Err(BenchError::Usage("the batched search differs from the scalar one (a bug)".into()));
+    }
     let h = &out.search.history;
     let milestones: Vec<String> = (0..=10)
         .map(|k| {
@@ -395,24 +458,17 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
         })
         .collect();
     Ok(format!(
-        "best so far (evaluations:I): {}\n{} {} genes, {} evaluations of 1.0 s at 1 ms on {} threads: {:.2} s wall ({:.2} ms per evaluation per \
-         thread); I {:.1} -> {:.1} J/m, {} cycles, lever {:.0}..{:.0} deg\n\
-         RESULT|propel|arms14_lever|optimize_paper_{}|{:.3}|{:.3}|s|paper setting: 30 x {} generations x 1 s at 1 ms",
+        "best so far (evaluations:I): {}\n{} {} genes; I {:.1} -> {:.1} J/m, {} cycles, lever {:.0}..{:.0} deg; both evaluators \
+         gave the identical search\n{}\nbatched / scalar time: {:.3}",
         milestones.join(" "),
         alg.name(),
         g.len(),
-        out.search.evaluations(),
-        rayon::current_num_threads(),
-        wall,
-        1e3 * wall * rayon::current_num_threads() as f64 / out.search.evaluations().max(1) as f64,
         h.first().map_or(f64::NAN, |r| r.best),
         out.search.best_f,
         out.best.cycles,
         out.best.lever_min_rad.to_degrees(),
         out.best.lever_max_rad.to_degrees(),
-        alg.name(),
-        wall,
-        wall,
-        generations
+        lines.join("\n"),
+        walls[1] / walls[0],
     ))
 }

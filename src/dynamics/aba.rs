@@ -18,20 +18,22 @@ use super::{
     check_wrenches,
 };
 use crate::model::Model;
+use crate::real::{Real, v3};
 use nalgebra::Vector3;
 
 /// Forward dynamics: joint accelerations (rad/s²) for torques `tau` (N·m) at state (q rad,
 /// qd rad/s) under gravity and the external wrenches `fext` (may be empty). Written to
 /// `data.qdd` and returned. Also fills `li_mi`, `v`, `a`, `c`, `ia`, `f` (bias forces),
 /// `u_force`, `d_inv`, `u` (and `o_mi`, `fext` when `fext` is not empty).
-pub fn aba<'d>(
+#[inline(always)]
+pub fn aba<'d, T: Real>(
     model: &Model,
-    data: &'d mut Data,
-    q: &[f64],
-    qd: &[f64],
-    tau: &[f64],
-    fext: &[ExternalWrench],
-) -> Result<&'d [f64], DynamicsError> {
+    data: &'d mut Data<T>,
+    q: &[T],
+    qd: &[T],
+    tau: &[T],
+    fext: &[ExternalWrench<T>],
+) -> Result<&'d [T], DynamicsError> {
     data.check(model)?;
     let n = model.nq();
     check_len("q", q, n)?;
@@ -42,7 +44,7 @@ pub fn aba<'d>(
     for &i in &model.order {
         let k = &model.kin[i];
         let (x, sc) = joint_placement(k, q[i]);
-        let wq = k.axis * qd[i];
+        let wq = v3::<T>(&k.axis) * qd[i];
         let mut v = match k.parent {
             Some(p) => motion_to_child(k, &x, sc, &data.v[p]),
             None => Motion::zero(),
@@ -71,6 +73,48 @@ pub fn aba<'d>(
                 None => data.li_mi[i],
             };
         }
+    }
+    Ok(passes_2_3(model, data, tau, fext))
+}
+
+/// [`aba`] on the placements and velocities that [`super::forward_kinematics_velocity`] just
+/// computed for the same (q, qd) (`li_mi`, `sc`, `o_mi`, `v`): the same accelerations bit for
+/// bit, without computing the joint transforms again (the simulation's step needs them for the
+/// grips first). Lengths are the caller's to check.
+#[inline(always)]
+pub fn aba_after_kinematics<'d, T: Real>(
+    model: &Model,
+    data: &'d mut Data<T>,
+    qd: &[T],
+    tau: &[T],
+    fext: &[ExternalWrench<T>],
+) -> &'d [T] {
+    for &i in &model.order {
+        let k = &model.kin[i];
+        let wq = v3::<T>(&k.axis) * qd[i];
+        let vp = match k.parent {
+            Some(p) => motion_to_child(k, &data.li_mi[i], data.sc[i], &data.v[p]),
+            None => Motion::zero(),
+        };
+        data.c[i] = Motion { lin: vp.lin.cross(&wq), ang: vp.ang.cross(&wq) };
+        let v = data.v[i];
+        let y = &k.body;
+        if k.massless {
+            data.ia[i] = ArticulatedInertia::default();
+            data.f[i] = Force::zero();
+        } else {
+            data.ia[i] = ArticulatedInertia::from_rigid(y);
+            data.f[i] = v.cross_force(&y.mul_motion(&v));
+        }
+    }
+    passes_2_3(model, data, tau, fext)
+}
+
+/// The external wrenches (needs `o_mi`), then ABA's passes 2 and 3 (see [`aba`]).
+#[inline(always)]
+fn passes_2_3<'d, T: Real>(model: &Model, data: &'d mut Data<T>, tau: &[T], fext: &[ExternalWrench<T>]) -> &'d [T] {
+    let n = model.nq();
+    if !fext.is_empty() {
         accumulate_wrenches(model, data, fext);
         for i in 0..n {
             let fe = data.fext[i];
@@ -84,7 +128,7 @@ pub fn aba<'d>(
         let pa = data.f[i];
         // U = IA S = [b a; c a], D = Sᵀ U, u = tau − Sᵀ p
         let (ul, ua) = (mat_axis(k, &ia.b), mat_axis(k, &ia.c));
-        let d_inv = 1.0 / axis_dot(k, &ua);
+        let d_inv = T::one() / axis_dot(k, &ua);
         let u = tau[i] - axis_dot(k, &pa.ang);
         data.u_force[i] = Force { lin: ul, ang: ua };
         data.d_inv[i] = d_inv;
@@ -109,7 +153,7 @@ pub fn aba<'d>(
         }
     }
     // pass 3: accelerations, root to leaves (the world accelerates upwards at −g)
-    let a0 = Motion { lin: -model.gravity(), ang: Vector3::zeros() };
+    let a0 = Motion { lin: -v3::<T>(&model.gravity()), ang: Vector3::zeros() };
     for &i in &model.order {
         let k = &model.kin[i];
         let ap = match k.parent {
@@ -119,11 +163,11 @@ pub fn aba<'d>(
         let mut a = motion_to_child(k, &data.li_mi[i], data.sc[i], &ap) + data.c[i];
         let uf = &data.u_force[i];
         let qdd = data.d_inv[i] * (data.u[i] - uf.lin.dot(&a.lin) - uf.ang.dot(&a.ang));
-        a.ang += k.axis * qdd;
+        a.ang += v3::<T>(&k.axis) * qdd;
         data.a[i] = a;
         data.qdd[i] = qdd;
     }
-    Ok(&data.qdd)
+    &data.qdd
 }
 
 #[cfg(test)]

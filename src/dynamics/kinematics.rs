@@ -5,107 +5,8 @@
 
 use super::{ArticulatedInertia, Data, DynamicsError, Force, Motion, check_len, translate_blocks};
 use crate::model::{AxisKind, JointKin, Model, Placement, SpatialInertia, rodrigues};
+use crate::real::{Real, m3, v3};
 use nalgebra::{Matrix3, Vector3};
-
-// ---------------------------------------------------------------------------------------------
-// sin and cos
-//
-// The joint angles need sin and cos once per joint and call; glibc's sincos costs about as much
-// as the rest of a joint's forward kinematics. This is fdlibm's (FreeBSD msun) algorithm: the
-// medium-range Cody–Waite reduction by π/2 (three-part π/2, exact for |x| < 2^20·π/2) and the
-// __kernel_sin / __kernel_cos minimax polynomials on [−π/4, π/4], each within 1 ulp. Larger or
-// non-finite arguments use the standard library.
-
-const INVPIO2: f64 = f64::from_bits(0x3FE45F306DC9C883);
-const PIO2_1: f64 = f64::from_bits(0x3FF921FB54400000);
-const PIO2_1T: f64 = f64::from_bits(0x3DD0B4611A626331);
-const PIO2_2: f64 = f64::from_bits(0x3DD0B4611A600000);
-const PIO2_2T: f64 = f64::from_bits(0x3BA3198A2E037073);
-const PIO2_3: f64 = f64::from_bits(0x3BA3198A2E000000);
-const PIO2_3T: f64 = f64::from_bits(0x397B839A252049C1);
-const S1: f64 = f64::from_bits(0xBFC5555555555549);
-const S2: f64 = f64::from_bits(0x3F8111111110F8A6);
-const S3: f64 = f64::from_bits(0xBF2A01A019C161D5);
-const S4: f64 = f64::from_bits(0x3EC71DE357B1FE7D);
-const S5: f64 = f64::from_bits(0xBE5AE5E68A2B9CEB);
-const S6: f64 = f64::from_bits(0x3DE5D93A5ACFD57C);
-const C1: f64 = f64::from_bits(0x3FA555555555554C);
-const C2: f64 = f64::from_bits(0xBF56C16C16C15177);
-const C3: f64 = f64::from_bits(0x3EFA01A019CB1590);
-const C4: f64 = f64::from_bits(0xBE927E4F809C52AD);
-const C5: f64 = f64::from_bits(0x3E21EE9EBDB4B1C4);
-const C6: f64 = f64::from_bits(0xBDA8FAE9BE8838D4);
-
-/// sin(x + y) for |x| ≤ π/4, y a tail below ulp(x) (fdlibm __kernel_sin).
-#[inline(always)]
-fn k_sin(x: f64, y: f64, tail: bool) -> f64 {
-    let z = x * x;
-    let w = z * z;
-    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
-    let v = z * x;
-    if tail { x - ((z * (0.5 * y - v * r) - y) - v * S1) } else { x + v * (S1 + z * r) }
-}
-
-/// cos(x + y) for |x| ≤ π/4 (fdlibm __kernel_cos).
-#[inline(always)]
-fn k_cos(x: f64, y: f64) -> f64 {
-    let z = x * x;
-    let w = z * z;
-    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    w + (((1.0 - w) - hz) + (z * r - x * y))
-}
-
-/// x = n·π/2 + (y0 + y1), |y0 + y1| ≤ π/4 (fdlibm __ieee754_rem_pio2, medium case), for
-/// π/4 < |x| < 2^20·π/2.
-#[inline(always)]
-fn rem_pio2(x: f64) -> (i64, f64, f64) {
-    const TOINT: f64 = 6755399441055744.0; // 1.5·2^52: adding and subtracting rounds to an integer
-    let fnum = (x * INVPIO2 + TOINT) - TOINT;
-    let n = fnum as i64;
-    let mut r = x - fnum * PIO2_1;
-    let mut w = fnum * PIO2_1T;
-    let ex = |v: f64| ((v.to_bits() >> 52) & 0x7ff) as i64;
-    let j = ex(x);
-    let mut y0 = r - w;
-    if j - ex(y0) > 16 {
-        let t = r;
-        w = fnum * PIO2_2;
-        r = t - w;
-        w = fnum * PIO2_2T - ((t - r) - w);
-        y0 = r - w;
-        if j - ex(y0) > 49 {
-            let t = r;
-            w = fnum * PIO2_3;
-            r = t - w;
-            w = fnum * PIO2_3T - ((t - r) - w);
-            y0 = r - w;
-        }
-    }
-    let y1 = (r - y0) - w;
-    (n, y0, y1)
-}
-
-/// (sin x, cos x), each within 1 ulp of the exact value (x in rad).
-#[inline]
-pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    let ax = x.abs();
-    if ax <= std::f64::consts::FRAC_PI_4 {
-        return (k_sin(x, 0.0, false), k_cos(x, 0.0));
-    }
-    if ax.is_nan() || ax >= 1.0e5 {
-        return x.sin_cos();
-    }
-    let (n, y0, y1) = rem_pio2(x);
-    let (s, c) = (k_sin(y0, y1, true), k_cos(y0, y1));
-    match n & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
-}
 
 // ---------------------------------------------------------------------------------------------
 // Joint transforms
@@ -117,39 +18,42 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 
 /// Placement of a joint's frame in its parent's frame at angle q (rad), and `sc`.
 #[inline(always)]
-pub(crate) fn joint_placement(k: &JointKin, q: f64) -> (Placement, [f64; 2]) {
-    let (s, c) = sin_cos(q);
+pub(crate) fn joint_placement<T: Real>(k: &JointKin, q: T) -> (Placement<T>, [T; 2]) {
+    let (s, c) = q.joint_sin_cos();
     let p = &k.placement;
+    let translation = v3(&p.translation);
     match k.kind {
         AxisKind::Aligned(ax, sign) => {
-            let s = sign * s;
-            let rotation = if k.rot_identity { elementary(ax, s, c) } else { rotate_aligned(&p.rotation, ax, s, c) };
-            (Placement { rotation, translation: p.translation }, [s, c])
+            let s = T::c(sign) * s;
+            let rotation =
+                if k.rot_identity { elementary(ax, s, c) } else { rotate_aligned(&m3(&p.rotation), ax, s, c) };
+            (Placement { rotation, translation }, [s, c])
         }
         AxisKind::General => {
             let r = rodrigues(&k.axis, s, c);
-            let rotation = if k.rot_identity { r } else { p.rotation * r };
-            (Placement { rotation, translation: p.translation }, [s, c])
+            let rotation = if k.rot_identity { r } else { m3::<T>(&p.rotation) * r };
+            (Placement { rotation, translation }, [s, c])
         }
     }
 }
 
 /// Rotation matrix about coordinate axis `ax` with sin s, cos c.
 #[inline(always)]
-fn elementary(ax: usize, s: f64, c: f64) -> Matrix3<f64> {
+fn elementary<T: Real>(ax: usize, s: T, c: T) -> Matrix3<T> {
+    let (o, l) = (T::zero(), T::one());
     match ax {
-        0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-        1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-        _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+        0 => Matrix3::new(l, o, o, o, c, -s, o, s, c),
+        1 => Matrix3::new(c, o, s, o, l, o, -s, o, c),
+        _ => Matrix3::new(c, -s, o, s, c, o, o, o, l),
     }
 }
 
 /// P · R_ax(θ) for a rotation about coordinate axis `ax` with sin θ = s, cos θ = c.
 #[inline(always)]
-fn rotate_aligned(pr: &Matrix3<f64>, ax: usize, s: f64, c: f64) -> Matrix3<f64> {
-    let p0: Vector3<f64> = pr.column(0).into_owned();
-    let p1: Vector3<f64> = pr.column(1).into_owned();
-    let p2: Vector3<f64> = pr.column(2).into_owned();
+fn rotate_aligned<T: Real>(pr: &Matrix3<T>, ax: usize, s: T, c: T) -> Matrix3<T> {
+    let p0: Vector3<T> = pr.column(0).into_owned();
+    let p1: Vector3<T> = pr.column(1).into_owned();
+    let p2: Vector3<T> = pr.column(2).into_owned();
     match ax {
         0 => Matrix3::from_columns(&[p0, p1 * c + p2 * s, p2 * c - p1 * s]),
         1 => Matrix3::from_columns(&[p0 * c - p2 * s, p1, p0 * s + p2 * c]),
@@ -159,7 +63,7 @@ fn rotate_aligned(pr: &Matrix3<f64>, ax: usize, s: f64, c: f64) -> Matrix3<f64> 
 
 /// R_K v (rotation about coordinate axis K with sin s, cos c); Rᵀ v is the same with −s.
 #[inline(always)]
-fn rot_k<const K: usize>(s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
+fn rot_k<T: Real, const K: usize>(s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
     let (i, j) = ((K + 1) % 3, (K + 2) % 3);
     let mut o = *v;
     o[i] = c * v[i] - s * v[j];
@@ -168,17 +72,17 @@ fn rot_k<const K: usize>(s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
 }
 
 #[inline(always)]
-fn rot(ax: usize, s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
+fn rot<T: Real>(ax: usize, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
     match ax {
-        0 => rot_k::<0>(s, c, v),
-        1 => rot_k::<1>(s, c, v),
-        _ => rot_k::<2>(s, c, v),
+        0 => rot_k::<T, 0>(s, c, v),
+        1 => rot_k::<T, 1>(s, c, v),
+        _ => rot_k::<T, 2>(s, c, v),
     }
 }
 
 /// R_K M R_Kᵀ.
 #[inline(always)]
-fn rot_mat_k<const K: usize>(s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
+fn rot_mat_k<T: Real, const K: usize>(s: T, c: T, m: &Matrix3<T>) -> Matrix3<T> {
     let (i, j) = ((K + 1) % 3, (K + 2) % 3);
     let mut a = *m;
     for col in 0..3 {
@@ -228,35 +132,35 @@ fn rot_sym(ax: usize, s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 #[inline(always)]
-fn rot_mat(ax: usize, s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
+fn rot_mat<T: Real>(ax: usize, s: T, c: T, m: &Matrix3<T>) -> Matrix3<T> {
     match ax {
-        0 => rot_mat_k::<0>(s, c, m),
-        1 => rot_mat_k::<1>(s, c, m),
-        _ => rot_mat_k::<2>(s, c, m),
+        0 => rot_mat_k::<T, 0>(s, c, m),
+        1 => rot_mat_k::<T, 1>(s, c, m),
+        _ => rot_mat_k::<T, 2>(s, c, m),
     }
 }
 
 /// axis · v (the joint axis in its own frame).
 #[inline(always)]
-pub(crate) fn axis_dot(k: &JointKin, v: &Vector3<f64>) -> f64 {
+pub(crate) fn axis_dot<T: Real>(k: &JointKin, v: &Vector3<T>) -> T {
     match k.kind {
-        AxisKind::Aligned(ax, sign) => sign * v[ax],
-        AxisKind::General => k.axis.dot(v),
+        AxisKind::Aligned(ax, sign) => T::c(sign) * v[ax],
+        AxisKind::General => v3::<T>(&k.axis).dot(v),
     }
 }
 
 /// m · axis.
 #[inline(always)]
-pub(crate) fn mat_axis(k: &JointKin, m: &Matrix3<f64>) -> Vector3<f64> {
+pub(crate) fn mat_axis<T: Real>(k: &JointKin, m: &Matrix3<T>) -> Vector3<T> {
     match k.kind {
-        AxisKind::Aligned(ax, sign) => m.column(ax) * sign,
-        AxisKind::General => m * k.axis,
+        AxisKind::Aligned(ax, sign) => m.column(ax) * T::c(sign),
+        AxisKind::General => m * v3::<T>(&k.axis),
     }
 }
 
 /// A motion given in the parent's frame, expressed in joint frame i: li_mi⁻¹ · m.
 #[inline(always)]
-pub(crate) fn motion_to_child(k: &JointKin, x: &Placement, sc: [f64; 2], m: &Motion) -> Motion {
+pub(crate) fn motion_to_child<T: Real>(k: &JointKin, x: &Placement<T>, sc: [T; 2], m: &Motion<T>) -> Motion<T> {
     match k.fast {
         Some(ax) => {
             let lin = if k.has_translation { m.lin - x.translation.cross(&m.ang) } else { m.lin };
@@ -268,7 +172,7 @@ pub(crate) fn motion_to_child(k: &JointKin, x: &Placement, sc: [f64; 2], m: &Mot
 
 /// A force given in joint frame i, expressed in the parent's frame: li_mi · f.
 #[inline(always)]
-pub(crate) fn force_to_parent(k: &JointKin, x: &Placement, sc: [f64; 2], f: &Force) -> Force {
+pub(crate) fn force_to_parent<T: Real>(k: &JointKin, x: &Placement<T>, sc: [T; 2], f: &Force<T>) -> Force<T> {
     match k.fast {
         Some(ax) => {
             let lin = rot(ax, sc[0], sc[1], &f.lin);
@@ -300,12 +204,12 @@ pub(crate) fn rigid_to_parent(k: &JointKin, x: &Placement, sc: [f64; 2], y: &Spa
 
 /// An articulated inertia given in joint frame i, expressed in the parent's frame.
 #[inline(always)]
-pub(crate) fn articulated_to_parent(
+pub(crate) fn articulated_to_parent<T: Real>(
     k: &JointKin,
-    x: &Placement,
-    sc: [f64; 2],
-    ia: &ArticulatedInertia,
-) -> ArticulatedInertia {
+    x: &Placement<T>,
+    sc: [T; 2],
+    ia: &ArticulatedInertia<T>,
+) -> ArticulatedInertia<T> {
     match k.fast {
         Some(ax) => {
             let (s, c) = (sc[0], sc[1]);
@@ -326,7 +230,7 @@ pub(crate) fn articulated_to_parent(
 
 /// World placement of joint i from its parent's: oMp · li_mi.
 #[inline(always)]
-pub(crate) fn compose_world(k: &JointKin, op: &Placement, x: &Placement, sc: [f64; 2]) -> Placement {
+pub(crate) fn compose_world<T: Real>(k: &JointKin, op: &Placement<T>, x: &Placement<T>, sc: [T; 2]) -> Placement<T> {
     match k.fast {
         Some(ax) => Placement {
             rotation: rotate_aligned(&op.rotation, ax, sc[0], sc[1]),
@@ -337,7 +241,8 @@ pub(crate) fn compose_world(k: &JointKin, op: &Placement, x: &Placement, sc: [f6
 }
 
 /// Joint placements `li_mi`, `o_mi` and world axes `axis_world` for q (rad).
-pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(), DynamicsError> {
+#[inline(always)]
+pub fn forward_kinematics<T: Real>(model: &Model, data: &mut Data<T>, q: &[T]) -> Result<(), DynamicsError> {
     data.check(model)?;
     check_len("q", q, model.nq())?;
     for &i in &model.order {
@@ -348,8 +253,8 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
             None => x,
         };
         data.axis_world[i] = match k.kind {
-            AxisKind::Aligned(ax, sign) => o.rotation.column(ax) * sign,
-            AxisKind::General => o.rotation * k.axis,
+            AxisKind::Aligned(ax, sign) => o.rotation.column(ax) * T::c(sign),
+            AxisKind::General => o.rotation * v3::<T>(&k.axis),
         };
         data.li_mi[i] = x;
         data.sc[i] = sc;
@@ -359,7 +264,13 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
 }
 
 /// [`forward_kinematics`] plus the body velocities `v` (joint frames) for qd (rad/s).
-pub fn forward_kinematics_velocity(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), DynamicsError> {
+#[inline(always)]
+pub fn forward_kinematics_velocity<T: Real>(
+    model: &Model,
+    data: &mut Data<T>,
+    q: &[T],
+    qd: &[T],
+) -> Result<(), DynamicsError> {
     check_len("qd", qd, model.nv())?;
     forward_kinematics(model, data, q)?;
     for &i in &model.order {
@@ -368,7 +279,7 @@ pub fn forward_kinematics_velocity(model: &Model, data: &mut Data, q: &[f64], qd
             Some(p) => motion_to_child(k, &data.li_mi[i], data.sc[i], &data.v[p]),
             None => Motion::zero(),
         };
-        v.ang += k.axis * qd[i];
+        v.ang += v3::<T>(&k.axis) * qd[i];
         data.v[i] = v;
     }
     Ok(())
@@ -409,17 +320,18 @@ pub fn frames_forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> R
 /// World-aligned velocity of a point fixed in a frame (`point` in the frame's axes relative to
 /// its origin, m): linear velocity of that point (m/s) and angular velocity (rad/s), world
 /// axes. Needs [`forward_kinematics_velocity`] of the current state.
-pub fn frame_velocity_world(
+#[inline(always)]
+pub fn frame_velocity_world<T: Real>(
     model: &Model,
-    data: &Data,
+    data: &Data<T>,
     frame: usize,
-    point: &Vector3<f64>,
-) -> Result<Motion, DynamicsError> {
+    point: &Vector3<T>,
+) -> Result<Motion<T>, DynamicsError> {
     data.check(model)?;
     let nf = model.frames().len();
     let f = model.frames().get(frame).ok_or(DynamicsError::Index { what: "frame", index: frame, len: nf })?;
     let Some(j) = f.parent else { return Ok(Motion::zero()) };
-    let p = f.placement.transform_point(point);
+    let p = m3::<T>(&f.placement.rotation) * point + v3(&f.placement.translation);
     let v = &data.v[j];
     let r = &data.o_mi[j].rotation;
     Ok(Motion { lin: r * (v.lin + v.ang.cross(&p)), ang: r * v.ang })
@@ -488,39 +400,6 @@ mod tests {
         let w = rd * rm.transpose();
         let w = Vector3::new(w[(2, 1)], w[(0, 2)], w[(1, 0)]);
         assert!((w - v.ang).norm() < 1e-8);
-    }
-
-    #[test]
-    fn sin_cos_within_one_ulp() {
-        // against the standard library (also within 1 ulp): at most 2 ulp apart
-        let mut worst: f64 = 0.0;
-        let mut x = -60.0;
-        while x < 60.0 {
-            let (s, c) = sin_cos(x);
-            let (es, ec) = x.sin_cos();
-            worst = worst.max((s - es).abs() / f64::EPSILON).max((c - ec).abs() / f64::EPSILON);
-            x += 0.000731;
-        }
-        assert!(worst <= 1.0, "{worst} eps");
-        // near multiples of π/2 (the reduction's hard cases) and special values
-        for k in -40i32..40 {
-            for d in [0.0, 1e-12, -1e-9, 3e-16] {
-                let x = k as f64 * std::f64::consts::FRAC_PI_2 + d;
-                let (s, c) = sin_cos(x);
-                let (es, ec) = x.sin_cos();
-                // relative: 2 ulp of the value, also where it is tiny
-                assert!((s - es).abs() <= 2.0 * f64::EPSILON * es.abs(), "sin {x}: {s:e} vs {es:e}");
-                assert!((c - ec).abs() <= 2.0 * f64::EPSILON * ec.abs(), "cos {x}: {c:e} vs {ec:e}");
-            }
-        }
-        assert_eq!(sin_cos(0.0), (0.0, 1.0));
-        assert_eq!(sin_cos(1e-300).0, 1e-300);
-        assert!(sin_cos(f64::NAN).0.is_nan() && sin_cos(f64::INFINITY).1.is_nan());
-        let big = 1e6_f64;
-        assert_eq!(sin_cos(big), big.sin_cos());
-        // the reduction constants: π/2 split into 33-bit pieces, 2/π
-        assert_eq!(PIO2_1 + PIO2_1T, std::f64::consts::FRAC_PI_2);
-        assert_eq!(INVPIO2, std::f64::consts::FRAC_2_PI);
     }
 
     #[test]

@@ -47,6 +47,7 @@ pub use kinematics::{
 pub use rnea::{gravity_torques, nonlinear_effects, rnea};
 
 use crate::model::{Model, Placement, SpatialInertia};
+use crate::real::{Real, v3};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use std::fmt;
 
@@ -54,106 +55,108 @@ use std::fmt;
 /// point at the frame origin), then angular (rad/s or rad/s²), in the axes of the frame it is
 /// expressed in.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Motion {
-    pub lin: Vector3<f64>,
-    pub ang: Vector3<f64>,
+pub struct Motion<T = f64> {
+    pub lin: Vector3<T>,
+    pub ang: Vector3<T>,
 }
 
 /// A spatial force (wrench): force (N), then moment about the frame origin (N·m), in the axes of
 /// the frame it is expressed in.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Force {
-    pub lin: Vector3<f64>,
-    pub ang: Vector3<f64>,
+pub struct Force<T = f64> {
+    pub lin: Vector3<T>,
+    pub ang: Vector3<T>,
 }
 
-impl Default for Motion {
+impl<T: Real> Default for Motion<T> {
+    #[inline(always)]
     fn default() -> Self {
         Motion::zero()
     }
 }
 
-impl Default for Force {
+impl<T: Real> Default for Force<T> {
+    #[inline(always)]
     fn default() -> Self {
         Force::zero()
     }
 }
 
-impl Motion {
-    #[inline]
+impl<T: Real> Motion<T> {
+    #[inline(always)]
     pub fn zero() -> Self {
         Motion { lin: Vector3::zeros(), ang: Vector3::zeros() }
     }
 
     /// Spatial cross product with a motion: self ×m m.
-    #[inline]
-    pub fn cross_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn cross_motion(&self, m: &Motion<T>) -> Motion<T> {
         Motion { lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang), ang: self.ang.cross(&m.ang) }
     }
 
     /// Spatial cross product with a force: self ×f f (the dual of ×m).
-    #[inline]
-    pub fn cross_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn cross_force(&self, f: &Force<T>) -> Force<T> {
         Force { lin: self.ang.cross(&f.lin), ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin) }
     }
 
     /// Power of a force on this motion, fᵀ v (W, or J for a momentum).
-    #[inline]
-    pub fn dot(&self, f: &Force) -> f64 {
+    #[inline(always)]
+    pub fn dot(&self, f: &Force<T>) -> T {
         self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
     }
 }
 
-impl Force {
-    #[inline]
+impl<T: Real> Force<T> {
+    #[inline(always)]
     pub fn zero() -> Self {
         Force { lin: Vector3::zeros(), ang: Vector3::zeros() }
     }
 }
 
-impl std::ops::Add for Force {
-    type Output = Force;
-    #[inline]
-    fn add(self, o: Force) -> Force {
+impl<T: Real> std::ops::Add for Force<T> {
+    type Output = Force<T>;
+    #[inline(always)]
+    fn add(self, o: Force<T>) -> Force<T> {
         Force { lin: self.lin + o.lin, ang: self.ang + o.ang }
     }
 }
 
-impl std::ops::AddAssign for Force {
-    #[inline]
-    fn add_assign(&mut self, o: Force) {
+impl<T: Real> std::ops::AddAssign for Force<T> {
+    #[inline(always)]
+    fn add_assign(&mut self, o: Force<T>) {
         self.lin += o.lin;
         self.ang += o.ang;
     }
 }
 
-impl std::ops::SubAssign for Force {
-    #[inline]
-    fn sub_assign(&mut self, o: Force) {
+impl<T: Real> std::ops::SubAssign for Force<T> {
+    #[inline(always)]
+    fn sub_assign(&mut self, o: Force<T>) {
         self.lin -= o.lin;
         self.ang -= o.ang;
     }
 }
 
-impl std::ops::Add for Motion {
-    type Output = Motion;
-    #[inline]
-    fn add(self, o: Motion) -> Motion {
+impl<T: Real> std::ops::Add for Motion<T> {
+    type Output = Motion<T>;
+    #[inline(always)]
+    fn add(self, o: Motion<T>) -> Motion<T> {
         Motion { lin: self.lin + o.lin, ang: self.ang + o.ang }
     }
 }
 
-impl Placement {
+impl<T: Real> Placement<T> {
     /// A motion given in B, expressed in A (self = aMb): ω' = Rω, v' = Rv + t × ω'.
-    #[inline]
-    pub fn act_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn act_motion(&self, m: &Motion<T>) -> Motion<T> {
         let ang = self.rotation * m.ang;
         Motion { lin: self.rotation * m.lin + self.translation.cross(&ang), ang }
     }
 
     /// A motion given in A, expressed in B (self = aMb): ω' = Rᵀω, v' = Rᵀ(v − t × ω).
-    #[inline]
-    pub fn act_inv_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn act_inv_motion(&self, m: &Motion<T>) -> Motion<T> {
         Motion {
             lin: self.rotation.tr_mul(&(m.lin - self.translation.cross(&m.ang))),
             ang: self.rotation.tr_mul(&m.ang),
@@ -161,15 +164,15 @@ impl Placement {
     }
 
     /// A force given in B, expressed in A (self = aMb): f' = Rf, n' = Rn + t × f'.
-    #[inline]
-    pub fn act_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn act_force(&self, f: &Force<T>) -> Force<T> {
         let lin = self.rotation * f.lin;
         Force { lin, ang: self.rotation * f.ang + self.translation.cross(&lin) }
     }
 
     /// A force given in A, expressed in B (self = aMb): f' = Rᵀf, n' = Rᵀ(n − t × f).
-    #[inline]
-    pub fn act_inv_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn act_inv_force(&self, f: &Force<T>) -> Force<T> {
         Force {
             lin: self.rotation.tr_mul(&f.lin),
             ang: self.rotation.tr_mul(&(f.ang - self.translation.cross(&f.lin))),
@@ -180,11 +183,12 @@ impl Placement {
 impl SpatialInertia {
     /// Spatial momentum (or inertial force) of this body for a motion in the same frame:
     /// [m v − h × ω; I_o ω + h × v].
-    #[inline]
-    pub fn mul_motion(&self, m: &Motion) -> Force {
+    #[inline(always)]
+    pub fn mul_motion<T: Real>(&self, m: &Motion<T>) -> Force<T> {
+        let h: Vector3<T> = v3(&self.first_moment);
         Force {
-            lin: m.lin * self.mass - self.first_moment.cross(&m.ang),
-            ang: self.inertia * m.ang + self.first_moment.cross(&m.lin),
+            lin: m.lin * T::c(self.mass) - h.cross(&m.ang),
+            ang: crate::real::m3(&self.inertia) * m.ang + h.cross(&m.lin),
         }
     }
 }
@@ -192,39 +196,41 @@ impl SpatialInertia {
 /// An articulated-body inertia (6×6 symmetric, acting on [v; ω]) in blocks:
 /// `[[a, b], [bᵀ, c]]`, a and c symmetric; units kg, kg·m, kg·m².
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ArticulatedInertia {
-    pub a: Matrix3<f64>,
-    pub b: Matrix3<f64>,
-    pub c: Matrix3<f64>,
+pub struct ArticulatedInertia<T = f64> {
+    pub a: Matrix3<T>,
+    pub b: Matrix3<T>,
+    pub c: Matrix3<T>,
 }
 
-impl Default for ArticulatedInertia {
+impl<T: Real> Default for ArticulatedInertia<T> {
+    #[inline(always)]
     fn default() -> Self {
         ArticulatedInertia { a: Matrix3::zeros(), b: Matrix3::zeros(), c: Matrix3::zeros() }
     }
 }
 
-impl ArticulatedInertia {
+impl<T: Real> ArticulatedInertia<T> {
     /// The 6×6 matrix of a rigid body: [[m E, −[h]×], [[h]×, I_o]].
-    #[inline]
+    #[inline(always)]
     pub fn from_rigid(y: &SpatialInertia) -> Self {
         let h = &y.first_moment;
+        let b = Matrix3::new(0.0, h.z, -h.y, -h.z, 0.0, h.x, h.y, -h.x, 0.0);
         ArticulatedInertia {
-            a: Matrix3::from_diagonal_element(y.mass),
-            b: Matrix3::new(0.0, h.z, -h.y, -h.z, 0.0, h.x, h.y, -h.x, 0.0),
-            c: y.inertia,
+            a: Matrix3::from_diagonal_element(T::c(y.mass)),
+            b: crate::real::m3(&b),
+            c: crate::real::m3(&y.inertia),
         }
     }
 
     /// Force for a motion: [a v + b ω; bᵀ v + c ω].
-    #[inline]
-    pub fn mul_motion(&self, m: &Motion) -> Force {
+    #[inline(always)]
+    pub fn mul_motion(&self, m: &Motion<T>) -> Force<T> {
         Force { lin: self.a * m.lin + self.b * m.ang, ang: self.b.tr_mul(&m.lin) + self.c * m.ang }
     }
 
     /// The inertia expressed in A, given x = aMb (B = its current frame): X_f I X_fᵀ.
-    #[inline]
-    pub fn transformed(&self, x: &Placement) -> ArticulatedInertia {
+    #[inline(always)]
+    pub fn transformed(&self, x: &Placement<T>) -> ArticulatedInertia<T> {
         let r = &x.rotation;
         let a = r * self.a * r.transpose();
         let b = r * self.b * r.transpose();
@@ -233,9 +239,9 @@ impl ArticulatedInertia {
     }
 }
 
-impl std::ops::AddAssign for ArticulatedInertia {
-    #[inline]
-    fn add_assign(&mut self, o: ArticulatedInertia) {
+impl<T: Real> std::ops::AddAssign for ArticulatedInertia<T> {
+    #[inline(always)]
+    fn add_assign(&mut self, o: ArticulatedInertia<T>) {
         self.a += o.a;
         self.b += o.b;
         self.c += o.c;
@@ -244,13 +250,13 @@ impl std::ops::AddAssign for ArticulatedInertia {
 
 /// Shift of an articulated inertia (blocks already rotated into A's axes) from the origin of B
 /// (at t in A) to A's origin: with T = [t]×, b' = b + (T a)ᵀ, c' = c + T b' + (T b)ᵀ.
-#[inline]
-pub(crate) fn translate_blocks(
-    a: &Matrix3<f64>,
-    b: &Matrix3<f64>,
-    c: &Matrix3<f64>,
-    t: &Vector3<f64>,
-) -> ArticulatedInertia {
+#[inline(always)]
+pub(crate) fn translate_blocks<T: Real>(
+    a: &Matrix3<T>,
+    b: &Matrix3<T>,
+    c: &Matrix3<T>,
+    t: &Vector3<T>,
+) -> ArticulatedInertia<T> {
     let ta = cross_cols(t, a);
     let b2 = b + ta.transpose();
     let tb = cross_cols(t, b);
@@ -260,8 +266,8 @@ pub(crate) fn translate_blocks(
 }
 
 /// [t]× · m, column by column.
-#[inline]
-pub(crate) fn cross_cols(t: &Vector3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
+#[inline(always)]
+pub(crate) fn cross_cols<T: Real>(t: &Vector3<T>, m: &Matrix3<T>) -> Matrix3<T> {
     let c0 = t.cross(&m.column(0).into_owned());
     let c1 = t.cross(&m.column(1).into_owned());
     let c2 = t.cross(&m.column(2).into_owned());
@@ -273,11 +279,11 @@ pub(crate) fn cross_cols(t: &Vector3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
 /// the point `point` given in frame `frame`'s axes relative to its origin (m; zero = the frame
 /// origin). A wrench on a frame fixed to the world does nothing.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ExternalWrench {
+pub struct ExternalWrench<T = f64> {
     pub frame: usize,
-    pub point: Vector3<f64>,
-    pub force: Vector3<f64>,
-    pub moment: Vector3<f64>,
+    pub point: Vector3<T>,
+    pub force: Vector3<T>,
+    pub moment: Vector3<T>,
 }
 
 impl ExternalWrench {
@@ -333,59 +339,60 @@ impl std::error::Error for DynamicsError {}
 /// Index i is a joint (q order), k a frame, m a marker. Which algorithm fills what is said on
 /// each field; a field is valid only after the algorithm that fills it ran on the current q.
 #[derive(Clone, Debug)]
-pub struct Data {
+pub struct Data<T = f64> {
     /// Placement of joint i's frame in its parent joint's frame (or the world), at q ("liMi").
     /// All algorithms.
-    pub li_mi: Vec<Placement>,
+    pub li_mi: Vec<Placement<T>>,
     /// Placement of joint i's frame in the world ("oMi"). Kinematics, energy, RNEA/ABA with
     /// external wrenches.
-    pub o_mi: Vec<Placement>,
+    pub o_mi: Vec<Placement<T>>,
     /// Placement of frame k in the world ("oMf"). [`update_frame_placements`].
-    pub o_mf: Vec<Placement>,
+    pub o_mf: Vec<Placement<T>>,
     /// Joint i's unit axis in world axes. Kinematics.
-    pub axis_world: Vec<Vector3<f64>>,
+    pub axis_world: Vec<Vector3<T>>,
     /// World position of marker m (m). [`update_marker_positions`].
-    pub marker_world: Vec<Vector3<f64>>,
+    pub marker_world: Vec<Vector3<T>>,
     /// Spatial velocity of body i in its joint frame (m/s, rad/s). Kinematics with qd, RNEA,
     /// ABA, kinetic energy.
-    pub v: Vec<Motion>,
+    pub v: Vec<Motion<T>>,
     /// Spatial acceleration of body i in its joint frame, gravity included as a fictitious
     /// upward acceleration of the world (a_world = −g) (m/s², rad/s²). RNEA, ABA.
-    pub a: Vec<Motion>,
+    pub a: Vec<Motion<T>>,
     /// RNEA: spatial force transmitted from the parent to body i through joint i, in joint frame i
     /// (N, N·m). ABA pass 1–2: the articulated bias force p_i.
-    pub f: Vec<Force>,
+    pub f: Vec<Force<T>>,
     /// External wrenches summed per body, in joint frame i (N, N·m about the joint origin).
-    pub fext: Vec<Force>,
+    pub fext: Vec<Force<T>>,
     /// CRBA: composite rigid-body inertia of the subtree of joint i, in joint frame i.
     pub ycrb: Vec<SpatialInertia>,
     /// ABA: articulated-body inertia of the subtree of joint i, in joint frame i.
-    pub ia: Vec<ArticulatedInertia>,
+    pub ia: Vec<ArticulatedInertia<T>>,
     /// ABA: velocity-product acceleration c_i = v_i ×m (S_i qd_i), joint frame i.
-    pub c: Vec<Motion>,
+    pub c: Vec<Motion<T>>,
     /// ABA: U_i = IA_i S_i (force, joint frame i).
-    pub u_force: Vec<Force>,
+    pub u_force: Vec<Force<T>>,
     /// ABA: 1 / D_i, D_i = S_iᵀ IA_i S_i (1/(kg·m²)).
-    pub d_inv: Vec<f64>,
+    pub d_inv: Vec<T>,
     /// ABA: u_i = tau_i − S_iᵀ p_i (N·m).
-    pub u: Vec<f64>,
+    pub u: Vec<T>,
     /// RNEA output: joint torques (N·m).
-    pub tau: Vec<f64>,
+    pub tau: Vec<T>,
     /// Nonlinear effects C(q, qd) qd + g(q) (N·m). [`nonlinear_effects`].
-    pub nle: Vec<f64>,
+    pub nle: Vec<T>,
     /// Generalized gravity g(q) (N·m). [`gravity_torques`].
-    pub g: Vec<f64>,
+    pub g: Vec<T>,
     /// ABA output: joint accelerations (rad/s²).
-    pub qdd: Vec<f64>,
+    pub qdd: Vec<T>,
     /// CRBA output: joint-space mass matrix M(q), n×n symmetric (kg·m²).
-    pub m: DMatrix<f64>,
+    pub m: DMatrix<T>,
     /// (sign·sin q_i, cos q_i) of the last q, for the joint transforms (see kinematics.rs).
-    pub(crate) sc: Vec<[f64; 2]>,
+    pub(crate) sc: Vec<[T; 2]>,
 }
 
-impl Data {
-    /// Allocates the workspace for `model` (the only allocation of the algorithms).
-    pub fn new(model: &Model) -> Data {
+impl<T: Real> Data<T> {
+    /// Allocates the workspace for `model` (the only allocation of the algorithms); `Data<f64>`
+    /// for one state, `Data<F64x4>` for a lane batch ([`crate::real`]).
+    pub fn new(model: &Model) -> Data<T> {
         let n = model.nq();
         let nf = model.frames().len();
         let nm = model.markers().len();
@@ -403,14 +410,14 @@ impl Data {
             ia: vec![ArticulatedInertia::default(); n],
             c: vec![Motion::zero(); n],
             u_force: vec![Force::zero(); n],
-            d_inv: vec![0.0; n],
-            u: vec![0.0; n],
-            tau: vec![0.0; n],
-            nle: vec![0.0; n],
-            g: vec![0.0; n],
-            qdd: vec![0.0; n],
+            d_inv: vec![T::zero(); n],
+            u: vec![T::zero(); n],
+            tau: vec![T::zero(); n],
+            nle: vec![T::zero(); n],
+            g: vec![T::zero(); n],
+            qdd: vec![T::zero(); n],
             m: DMatrix::zeros(n, n),
-            sc: vec![[0.0, 1.0]; n],
+            sc: vec![[T::zero(), T::one()]; n],
         }
     }
 
@@ -434,13 +441,13 @@ impl Data {
 }
 
 /// Checks a vector argument's length.
-#[inline]
-pub(crate) fn check_len(what: &'static str, v: &[f64], n: usize) -> Result<(), DynamicsError> {
+#[inline(always)]
+pub(crate) fn check_len<T>(what: &'static str, v: &[T], n: usize) -> Result<(), DynamicsError> {
     if v.len() != n { Err(DynamicsError::Length { what, expected: n, got: v.len() }) } else { Ok(()) }
 }
 
 /// Checks the frame indices of external wrenches.
-pub(crate) fn check_wrenches(model: &Model, fext: &[ExternalWrench]) -> Result<(), DynamicsError> {
+pub(crate) fn check_wrenches<T>(model: &Model, fext: &[ExternalWrench<T>]) -> Result<(), DynamicsError> {
     let nf = model.frames().len();
     match fext.iter().find(|w| w.frame >= nf) {
         Some(w) => Err(DynamicsError::Index { what: "external wrench frame", index: w.frame, len: nf }),
@@ -450,7 +457,8 @@ pub(crate) fn check_wrenches(model: &Model, fext: &[ExternalWrench]) -> Result<(
 
 /// Sums external wrenches into `data.fext` (joint frames, about the joint origins). Needs the
 /// world rotations `data.o_mi[i].rotation` of the current q.
-pub(crate) fn accumulate_wrenches(model: &Model, data: &mut Data, fext: &[ExternalWrench]) {
+#[inline(always)]
+pub(crate) fn accumulate_wrenches<T: Real>(model: &Model, data: &mut Data<T>, fext: &[ExternalWrench<T>]) {
     for f in data.fext.iter_mut() {
         *f = Force::zero();
     }
@@ -459,7 +467,7 @@ pub(crate) fn accumulate_wrenches(model: &Model, data: &mut Data, fext: &[Extern
         let Some(fr) = frames.get(w.frame) else { continue };
         let Some(j) = fr.parent else { continue };
         let (Some(x), Some(acc)) = (data.o_mi.get(j), data.fext.get_mut(j)) else { continue };
-        let p = fr.placement.transform_point(&w.point);
+        let p = fr.placement.rotation.map(T::c) * w.point + v3(&fr.placement.translation);
         let fl = x.rotation.tr_mul(&w.force);
         let nl = x.rotation.tr_mul(&w.moment) + p.cross(&fl);
         acc.lin += fl;

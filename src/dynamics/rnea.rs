@@ -10,6 +10,7 @@
 use super::kinematics::{axis_dot, compose_world, force_to_parent, joint_placement, motion_to_child};
 use super::{Data, DynamicsError, ExternalWrench, Force, Motion, accumulate_wrenches, check_len, check_wrenches};
 use crate::model::Model;
+use crate::real::{Real, v3};
 
 #[derive(Clone, Copy, PartialEq)]
 enum Target {
@@ -19,16 +20,17 @@ enum Target {
 }
 
 /// The shared passes; `qd`/`qdd` None mean zero.
-fn run(
+#[inline(always)]
+fn run<T: Real>(
     model: &Model,
-    data: &mut Data,
-    q: &[f64],
-    qd: Option<&[f64]>,
-    qdd: Option<&[f64]>,
-    fext: &[ExternalWrench],
+    data: &mut Data<T>,
+    q: &[T],
+    qd: Option<&[T]>,
+    qdd: Option<&[T]>,
+    fext: &[ExternalWrench<T>],
     target: Target,
 ) {
-    let a0 = Motion { lin: -model.gravity(), ang: nalgebra::Vector3::zeros() };
+    let a0 = Motion { lin: -v3::<T>(&model.gravity()), ang: nalgebra::Vector3::zeros() };
     for &i in &model.order {
         let k = &model.kin[i];
         let (x, sc) = joint_placement(k, q[i]);
@@ -42,10 +44,10 @@ fn run(
         data.li_mi[i] = x;
         data.sc[i] = sc;
         if let Some(qdd) = qdd {
-            a.ang += k.axis * qdd[i];
+            a.ang += v3::<T>(&k.axis) * qdd[i];
         }
         if let Some(qd) = qd {
-            let wq = k.axis * qd[i];
+            let wq = v3::<T>(&k.axis) * qd[i];
             // a += v ×m (S qd) with S qd = (0, wq); then v += S qd
             a.lin += v.lin.cross(&wq);
             a.ang += v.ang.cross(&wq);
@@ -82,7 +84,7 @@ fn run(
     }
     for &i in model.order.iter().rev() {
         let k = &model.kin[i];
-        let fi: Force = data.f[i];
+        let fi: Force<T> = data.f[i];
         let t = axis_dot(k, &fi.ang);
         match target {
             Target::Tau => data.tau[i] = t,
@@ -135,11 +137,40 @@ pub fn nonlinear_effects<'d>(
 
 /// Generalized gravity g(q) (N·m): the torques that hold the posture q (rad) still, the paper's
 /// INV(0, 0, θ). Written to `data.g` and returned.
-pub fn gravity_torques<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d [f64], DynamicsError> {
+#[inline(always)]
+pub fn gravity_torques<'d, T: Real>(model: &Model, data: &'d mut Data<T>, q: &[T]) -> Result<&'d [T], DynamicsError> {
     data.check(model)?;
     check_len("q", q, model.nq())?;
     run(model, data, q, None, None, &[], Target::Gravity);
     Ok(&data.g)
+}
+
+/// [`gravity_torques`] on the joint placements that [`super::forward_kinematics`] just computed
+/// for the same q (`li_mi`, `sc`): the same torques bit for bit without computing the joint
+/// transforms again. Written to `data.g` (also fills `a`, `f`) and returned.
+#[inline(always)]
+pub fn gravity_after_kinematics<'d, T: Real>(model: &Model, data: &'d mut Data<T>) -> &'d [T] {
+    let a0 = Motion { lin: -v3::<T>(&model.gravity()), ang: nalgebra::Vector3::zeros() };
+    for &i in &model.order {
+        let k = &model.kin[i];
+        let (x, sc) = (&data.li_mi[i], data.sc[i]);
+        let a = match k.parent {
+            Some(p) => motion_to_child(k, x, sc, &data.a[p]),
+            None => motion_to_child(k, x, sc, &a0),
+        };
+        data.a[i] = a;
+        data.f[i] = if k.massless { Force::zero() } else { k.body.mul_motion(&a) };
+    }
+    for &i in model.order.iter().rev() {
+        let k = &model.kin[i];
+        let fi: Force<T> = data.f[i];
+        data.g[i] = axis_dot(k, &fi.ang);
+        if let Some(p) = k.parent {
+            let fp = force_to_parent(k, &data.li_mi[i], data.sc[i], &fi);
+            data.f[p] += fp;
+        }
+    }
+    &data.g
 }
 
 #[cfg(test)]

@@ -54,6 +54,7 @@ pub mod markers;
 pub mod osim;
 pub mod urdf;
 
+use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
 
@@ -62,27 +63,18 @@ use std::collections::HashMap;
 /// The columns of `rotation` are B's axes in A's coordinates; `translation` is B's origin in
 /// A (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Placement {
-    pub rotation: Matrix3<f64>,
-    pub translation: Vector3<f64>,
+pub struct Placement<T = f64> {
+    pub rotation: Matrix3<T>,
+    pub translation: Vector3<T>,
 }
 
-impl Default for Placement {
+impl<T: Real> Default for Placement<T> {
     fn default() -> Self {
         Placement::identity()
     }
 }
 
 impl Placement {
-    /// The identity transform.
-    pub fn identity() -> Self {
-        Placement { rotation: Matrix3::identity(), translation: Vector3::zeros() }
-    }
-
-    pub fn new(rotation: Matrix3<f64>, translation: Vector3<f64>) -> Self {
-        Placement { rotation, translation }
-    }
-
     /// A pure translation (m).
     pub fn from_translation(translation: Vector3<f64>) -> Self {
         Placement { rotation: Matrix3::identity(), translation }
@@ -93,10 +85,22 @@ impl Placement {
     pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
         Placement { rotation: rpy_to_matrix(rpy), translation: Vector3::new(xyz[0], xyz[1], xyz[2]) }
     }
+}
+
+/// Over `f64` or a lane batch ([`crate::real`]).
+impl<T: Real> Placement<T> {
+    /// The identity transform.
+    pub fn identity() -> Self {
+        Placement { rotation: Matrix3::identity(), translation: Vector3::zeros() }
+    }
+
+    pub fn new(rotation: Matrix3<T>, translation: Vector3<T>) -> Self {
+        Placement { rotation, translation }
+    }
 
     /// `self · other`: if self = aMb and other = bMc, the result is aMc.
-    #[inline]
-    pub fn compose(&self, other: &Placement) -> Placement {
+    #[inline(always)]
+    pub fn compose(&self, other: &Placement<T>) -> Placement<T> {
         Placement {
             rotation: self.rotation * other.rotation,
             translation: self.rotation * other.translation + self.translation,
@@ -104,21 +108,21 @@ impl Placement {
     }
 
     /// The inverse: if self = aMb, the result is bMa.
-    #[inline]
-    pub fn inverse(&self) -> Placement {
+    #[inline(always)]
+    pub fn inverse(&self) -> Placement<T> {
         let rt = self.rotation.transpose();
         Placement { rotation: rt, translation: -(rt * self.translation) }
     }
 
     /// Coordinates in A of a point given in B (m).
-    #[inline]
-    pub fn transform_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
+    #[inline(always)]
+    pub fn transform_point(&self, p: &Vector3<T>) -> Vector3<T> {
         self.rotation * p + self.translation
     }
 
     /// Coordinates in B of a point given in A (m).
-    #[inline]
-    pub fn inverse_transform_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
+    #[inline(always)]
+    pub fn inverse_transform_point(&self, p: &Vector3<T>) -> Vector3<T> {
         self.rotation.tr_mul(&(p - self.translation))
     }
 }
@@ -175,10 +179,10 @@ pub fn axis_angle_matrix(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     rodrigues(axis, s, c)
 }
 
-#[inline]
-pub(crate) fn rodrigues(a: &Vector3<f64>, s: f64, c: f64) -> Matrix3<f64> {
-    let c1 = 1.0 - c;
-    let (x, y, z) = (a.x, a.y, a.z);
+#[inline(always)]
+pub(crate) fn rodrigues<T: Real>(a: &Vector3<f64>, s: T, c: T) -> Matrix3<T> {
+    let c1 = T::c(1.0) - c;
+    let (x, y, z) = (T::c(a.x), T::c(a.y), T::c(a.z));
     let (c1x, c1y, c1z) = (c1 * x, c1 * y, c1 * z);
     Matrix3::new(
         c1x * x + c,
@@ -252,7 +256,7 @@ impl SpatialInertia {
     }
 
     /// The same body expressed in frame A, given `x` = the placement of F in A (aMf).
-    #[inline]
+    #[inline(always)]
     pub fn transformed(&self, x: &Placement) -> SpatialInertia {
         let r = &x.rotation;
         SpatialInertia {
@@ -265,7 +269,7 @@ impl SpatialInertia {
 
     /// The same body in a frame with the same axes whose origin is at −t (i.e. F's origin is
     /// at t in the new frame): parallel-axis shift of the inertia, h' = h + m t.
-    #[inline]
+    #[inline(always)]
     pub fn shifted(&self, t: &Vector3<f64>) -> SpatialInertia {
         // I' = I + m(|c+t|²−|c|²)E − m((c+t)(c+t)ᵀ − c cᵀ) with h = m c; writing w = h + m t/2
         // this is I + 2(w·t)E − (w tᵀ + t wᵀ)

@@ -29,7 +29,9 @@
 
 use super::genome::Genome;
 use crate::model::Model;
+use crate::real::LANES;
 use crate::settings::SettingError;
+use crate::sim::batch::{ControllerBatch, PlantBatch, run_steps_batch};
 use crate::sim::controller::{Controller, ControllerParams, Phase};
 use crate::sim::metrics::EffortMeter;
 use crate::sim::plant::{Plant, PlantParams, PlantState};
@@ -294,7 +296,63 @@ impl Problem<'_> {
     /// runs) and scores it (see the module docs). Never fails: invalid parameters, a controller
     /// failure or a divergence give an evaluation with `diverged` set and the divergence fitness.
     pub fn evaluate_params(&self, params: ControllerParams) -> Evaluation {
-        let mut e = Evaluation {
+        let limits = params.limits.clone();
+        let (Ok(mut plant), Ok(mut ctrl)) =
+            (Plant::new(self.model, self.plant.clone()), Controller::new(self.model, params))
+        else {
+            return self.failed();
+        };
+        let mut state = self.start.clone();
+        let dt = plant.params().dt_s;
+        let steps = step_count(self.horizon_s, dt);
+        let mut obs = FitnessObserver::new(self.model.nq(), ctrl.phase(), &limits);
+        if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
+            return self.failed();
+        }
+        self.score(obs, dt)
+    }
+
+    /// Evaluates unit vectors `us` as [`Problem::evaluate`] does, [`LANES`] at a time in lockstep
+    /// ([`crate::sim::batch`]): the same evaluations bit for bit, in the order of `us`.
+    pub fn evaluate_batch(&self, us: &[Vec<f64>]) -> Vec<Evaluation> {
+        let mut out = Vec::with_capacity(us.len());
+        for chunk in us.chunks(LANES) {
+            self.evaluate_lanes(chunk, &mut out);
+        }
+        out
+    }
+
+    /// Up to [`LANES`] evaluations in one batch, appended to `out`.
+    fn evaluate_lanes(&self, us: &[Vec<f64>], out: &mut Vec<Evaluation>) {
+        let params: Vec<ControllerParams> = us.iter().map(|u| self.controller(u)).collect();
+        let limits: Vec<Vec<[f64; 2]>> = params.iter().map(|p| p.limits.clone()).collect();
+        let ctrls: Vec<Option<Controller>> = params.into_iter().map(|p| Controller::new(self.model, p).ok()).collect();
+        let (Ok(plant), Some(first)) = (Plant::new(self.model, self.plant.clone()), ctrls.iter().flatten().next())
+        else {
+            out.extend(us.iter().map(|_| self.failed()));
+            return;
+        };
+        let dt = plant.params().dt_s;
+        let steps = step_count(self.horizon_s, dt);
+        let n = self.model.nq();
+        // Lanes without an individual (a short chunk, a controller that failed) repeat the first
+        // valid one; their results are dropped.
+        let lane = |l: usize| ctrls.get(l).and_then(Option::as_ref).unwrap_or(first);
+        let lane_limits = |l: usize| if ctrls.get(l).is_some_and(Option::is_some) { &limits[l][..] } else { &[][..] };
+        let mut observers: [FitnessObserver; LANES] =
+            std::array::from_fn(|l| FitnessObserver::new(n, lane(l).phase(), lane_limits(l)));
+        let mut plant = PlantBatch::new(plant);
+        let mut ctrl = ControllerBatch::new(std::array::from_fn(|l| lane(l).clone()));
+        let mut states: [PlantState; LANES] = std::array::from_fn(|_| self.start.clone());
+        let results = run_steps_batch(&mut plant, &mut ctrl, &mut states, &self.start, steps, &mut observers);
+        for (l, (obs, res)) in observers.into_iter().zip(results).enumerate().take(us.len()) {
+            out.push(if ctrls[l].is_none() || res.is_err() { self.failed() } else { self.score(obs, dt) });
+        }
+    }
+
+    /// The evaluation of a simulation that could not be set up or diverged.
+    fn failed(&self) -> Evaluation {
+        Evaluation {
             fitness: 10.0 * self.objective.penalty,
             criterion: f64::NAN,
             distance_m: 0.0,
@@ -310,21 +368,14 @@ impl Problem<'_> {
             peak_torque_ratio: f64::NAN,
             peak_torque_joint: None,
             diverged: true,
-        };
-        let limits = params.limits.clone();
-        let (Ok(mut plant), Ok(mut ctrl)) =
-            (Plant::new(self.model, self.plant.clone()), Controller::new(self.model, params))
-        else {
-            return e;
-        };
-        let mut state = self.start.clone();
-        let n = self.model.nq();
-        let dt = plant.params().dt_s;
-        let steps = step_count(self.horizon_s, dt);
-        let mut obs = FitnessObserver::new(n, ctrl.phase(), &limits);
-        if run_steps(&mut plant, &mut ctrl, &mut state, steps, &mut obs).is_err() {
-            return e;
         }
+    }
+
+    /// The evaluation of a simulation that ran to the horizon, from its observer (see the module
+    /// docs); `dt` the plant step, s.
+    fn score(&self, obs: FitnessObserver, dt: f64) -> Evaluation {
+        let n = self.model.nq();
+        let mut e = self.failed();
         let peak = obs.peak();
         let FitnessObserver {
             meter,
@@ -527,5 +578,87 @@ mod tests {
         let e = problem.evaluate_params(cp);
         assert!(e.distance_m < 0.02, "{e:?}");
         assert!(e.fitness >= 1e5, "{e:?}");
+    }
+
+    /// Every field of an evaluation as bits (NaN-safe equality).
+    fn bits(e: &Evaluation) -> Vec<u64> {
+        let f = [
+            e.fitness,
+            e.criterion,
+            e.distance_m,
+            e.work_abs_j,
+            e.work_positive_j,
+            e.torque_squared,
+            e.lever_min_rad,
+            e.lever_max_rad,
+            e.cycle_time_s,
+            e.push_fraction,
+            e.mean_wheel_rate_rad_s,
+            e.peak_torque_ratio,
+        ];
+        let mut v: Vec<u64> = f.iter().map(|x| x.to_bits()).collect();
+        v.extend([e.cycles as u64, e.peak_torque_joint.map_or(u64::MAX, |j| j as u64), u64::from(e.diverged)]);
+        v
+    }
+
+    /// The lane-batch evaluator ([`Problem::evaluate_batch`]) gives every individual the
+    /// evaluation the scalar one gives it, bit for bit: 1000 individuals of the searches' genome
+    /// (GA and CMA-ES search the same one; half around the hand-tuned set, where most run the
+    /// whole horizon, half uniform in the gene box, where many diverge at different steps within
+    /// one batch), and 200 of an unmirrored genome with fixed switch angles under the clutch
+    /// phase rule and a 5 ms controller rate. The batch sizes (1000 = 250 × 4, 200, and a last
+    /// chunk of 3) leave lanes empty too.
+    #[test]
+    fn batched_evaluations_equal_scalar_ones_bit_for_bit() {
+        use crate::sim::controller::PhaseSwitch;
+        use rand::{RngExt, SeedableRng};
+        let (model, params) = sample_seating(1.71, 57.6, 0.375).unwrap();
+        let mut plant = Plant::new(&model, params.clone()).unwrap();
+        let (cp, start) = hand_tuned(&mut plant, &model).unwrap();
+        let mut problem = Problem {
+            model: &model,
+            plant: params.clone(),
+            start,
+            genome: Genome::new(&model, &GeneConfig::default()).unwrap(),
+            base: cp.clone(),
+            horizon_s: 0.3,
+            objective: ObjectiveConfig { min_cycles: 1, ..Default::default() },
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+        let check = |problem: &Problem, count: usize, rng: &mut rand_chacha::ChaCha8Rng| {
+            let seed = problem.genome.encode(&problem.base);
+            let us: Vec<Vec<f64>> = (0..count)
+                .map(|i| {
+                    if i % 2 == 0 {
+                        seed.iter().map(|x| (x + rng.random_range(-0.05..0.05)).clamp(0.0, 1.0)).collect()
+                    } else {
+                        (0..seed.len()).map(|_| rng.random_range(0.0..1.0)).collect()
+                    }
+                })
+                .collect();
+            let batched = problem.evaluate_batch(&us);
+            assert_eq!(batched.len(), us.len());
+            let (mut ran, mut diverged) = (0, 0);
+            for (i, (u, b)) in us.iter().zip(&batched).enumerate() {
+                let s = problem.evaluate(u);
+                assert_eq!(bits(b), bits(&s), "individual {i}: batched {b:?}, scalar {s:?}");
+                if s.diverged { diverged += 1 } else { ran += 1 }
+            }
+            eprintln!("{count} individuals: {ran} ran the horizon, {diverged} failed");
+            if count >= 100 {
+                assert!(
+                    ran > count / 4 && diverged > count / 10,
+                    "{ran} ran, {diverged} failed: both kinds are needed"
+                );
+            }
+        };
+        check(&problem, 1000, &mut rng);
+        check(&problem, 3, &mut rng);
+        problem.genome =
+            Genome::new(&model, &GeneConfig { mirror_arms: false, optimize_switch: false, ..Default::default() })
+                .unwrap();
+        problem.base.switch = PhaseSwitch::Clutch { push_at_rad: -0.17 };
+        problem.plant = PlantParams { control_dt_s: 0.005, ..params };
+        check(&problem, 200, &mut rng);
     }
 }

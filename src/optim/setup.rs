@@ -70,15 +70,54 @@ pub struct Outcome {
     pub best: Evaluation,
 }
 
+/// How a search evaluates a generation's candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Evaluator {
+    /// One simulation per candidate ([`Problem::evaluate`]), candidates spread over rayon's pool.
+    Scalar,
+    /// [`crate::real::LANES`] candidates per simulation batch in lockstep
+    /// ([`Problem::evaluate_batch`]), batches spread over rayon's pool: the same fitness values
+    /// bit for bit, in less time.
+    Batched,
+}
+
+impl Evaluator {
+    /// The fitness of each candidate, in candidate order (whatever the thread count).
+    pub fn fitness(self, problem: &Problem, xs: &[Vec<f64>]) -> Vec<f64> {
+        match self {
+            Evaluator::Scalar => xs.par_iter().map(|x| problem.evaluate(x).fitness).collect(),
+            Evaluator::Batched => {
+                let per_batch: Vec<Vec<f64>> = xs
+                    .par_chunks(crate::real::LANES)
+                    .map(|c| problem.evaluate_batch(c).iter().map(|e| e.fitness).collect())
+                    .collect();
+                per_batch.concat()
+            }
+        }
+    }
+}
+
 /// Runs `search` (new, or resumed from a checkpoint) on `problem` to its end, the candidates of
-/// each generation evaluated in parallel (rayon, results in candidate order); `after_generation`
-/// is called after every generation (e.g. to write a checkpoint) and its error stops the search.
+/// each generation evaluated in parallel by lane batches ([`Evaluator::Batched`]);
+/// `after_generation` is called after every generation (e.g. to write a checkpoint) and its
+/// error stops the search.
 pub fn run_search<E>(
     problem: &Problem,
+    search: Search,
+    after_generation: impl FnMut(&Search) -> Result<(), E>,
+) -> Result<Outcome, E> {
+    run_search_with(problem, search, Evaluator::Batched, after_generation)
+}
+
+/// [`run_search`] with the evaluator chosen (the scalar one is the reference and the benchmark's
+/// baseline).
+pub fn run_search_with<E>(
+    problem: &Problem,
     mut search: Search,
+    evaluator: Evaluator,
     mut after_generation: impl FnMut(&Search) -> Result<(), E>,
 ) -> Result<Outcome, E> {
-    let eval = |xs: &[Vec<f64>]| -> Vec<f64> { xs.par_iter().map(|x| problem.evaluate(x).fitness).collect() };
+    let eval = |xs: &[Vec<f64>]| -> Vec<f64> { evaluator.fitness(problem, xs) };
     while !search.done() {
         search.step(&eval);
         after_generation(&search)?;

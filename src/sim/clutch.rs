@@ -71,6 +71,12 @@ impl ClutchSystem {
         let b = [wheel_free - g * lever_free[0], wheel_free - g * lever_free[1], wheel_free];
         let allowed = [self.clutch_enabled, self.clutch_enabled, true];
         let (x, active) = solve_lcp3(&a, &b, allowed);
+        self.solution(lever_free, wheel_free, x, active)
+    }
+
+    /// The rates and impulses of the LCP's solution x with active set `active`.
+    fn solution(&self, lever_free: [f64; 2], wheel_free: f64, x: [f64; 3], active: [bool; 3]) -> ClutchSolution {
+        let g = self.gear_ratio;
         let iw = 1.0 / self.wheel_inertia;
         ClutchSolution {
             lever_rate: [
@@ -83,6 +89,143 @@ impl ClutchSystem {
             engaged: [active[0], active[1]],
             ratchet: active[2],
         }
+    }
+}
+
+/// [`ClutchSystem::solve`] with the part that depends only on the system prepared once: A and,
+/// for every allowed active set, the pivoting and elimination of A_SS (partial pivoting looks at
+/// A's entries only). Each solve then replays, on the right-hand side b alone, exactly the
+/// operations [`solve_lcp3`] performs on it, so the solution is the same bit for bit (test) at a
+/// fraction of the cost; the simulation's lane batches use it ([`super::batch`]).
+#[derive(Debug, Clone)]
+pub struct PreparedClutch {
+    system: ClutchSystem,
+    a: [[f64; 3]; 3],
+    /// Per active-set mask (0..8, bit i = row i active): its elimination, None when the set is
+    /// not allowed or A_SS is singular.
+    sets: [Option<Elimination>; 8],
+}
+
+/// Gaussian elimination with partial pivoting of one A_SS, as [`solve_subset`] performs it.
+#[derive(Debug, Clone, Copy)]
+struct Elimination {
+    active: [bool; 3],
+    n: usize,
+    idx: [usize; 3],
+    /// Row swapped into place at each column.
+    pivot: [usize; 3],
+    /// Multiplier of row `row` at column `col`: f[col][row].
+    f: [[f64; 3]; 3],
+    /// The upper-triangular factor.
+    u: [[f64; 3]; 3],
+}
+
+impl PreparedClutch {
+    pub fn new(system: ClutchSystem) -> Self {
+        let a = system.delassus();
+        let allowed = [system.clutch_enabled, system.clutch_enabled, true];
+        let sets = std::array::from_fn(|mask| {
+            let active = [mask & 1 != 0, mask & 2 != 0, mask & 4 != 0];
+            if (0..3).any(|i| active[i] && !allowed[i]) { None } else { Elimination::of(&a, active) }
+        });
+        PreparedClutch { system, a, sets }
+    }
+
+    /// The same as [`ClutchSystem::solve`] for the prepared system.
+    pub fn solve(&self, lever_free: [f64; 2], wheel_free: f64) -> ClutchSolution {
+        let g = self.system.gear_ratio;
+        let a = &self.a;
+        let b = [wheel_free - g * lever_free[0], wheel_free - g * lever_free[1], wheel_free];
+        let allowed = [self.system.clutch_enabled, self.system.clutch_enabled, true];
+        // solve_lcp3's loop over the active sets, each solved by replaying its elimination
+        let mut best = ([0.0; 3], [false; 3]);
+        let mut best_violation = f64::INFINITY;
+        for e in self.sets.iter().flatten() {
+            let Some(x) = e.solve(&b) else { continue };
+            let mut violation: f64 = 0.0;
+            for i in 0..3 {
+                if e.active[i] {
+                    violation = violation.max(-x[i]);
+                } else if allowed[i] {
+                    let w: f64 = (0..3).map(|j| a[i][j] * x[j]).sum::<f64>() + b[i];
+                    violation = violation.max(-w);
+                }
+            }
+            if violation < best_violation {
+                best_violation = violation;
+                best = (x, e.active);
+            }
+        }
+        for v in best.0.iter_mut() {
+            *v = v.max(0.0);
+        }
+        self.system.solution(lever_free, wheel_free, best.0, best.1)
+    }
+}
+
+impl Elimination {
+    /// [`solve_subset`]'s elimination of A_SS, recorded; None when it would return None for
+    /// every b (a singular or non-finite pivot).
+    fn of(a: &[[f64; 3]; 3], active: [bool; 3]) -> Option<Elimination> {
+        let mut idx = [0usize; 3];
+        let mut n = 0;
+        for (i, &on) in active.iter().enumerate() {
+            if on {
+                idx[n] = i;
+                n += 1;
+            }
+        }
+        let mut m = [[0.0f64; 3]; 3];
+        for r in 0..n {
+            for c in 0..n {
+                m[r][c] = a[idx[r]][idx[c]];
+            }
+        }
+        let (mut pivot, mut f) = ([0usize; 3], [[0.0f64; 3]; 3]);
+        for col in 0..n {
+            let piv = (col..n).max_by(|&p, &q| m[p][col].abs().total_cmp(&m[q][col].abs()))?;
+            let pv = m[piv][col].abs();
+            if pv.is_nan() || pv <= 1e-300 {
+                return None;
+            }
+            m.swap(col, piv);
+            pivot[col] = piv;
+            let pivot_row = m[col];
+            for (row, r) in m.iter_mut().enumerate().take(n).skip(col + 1) {
+                let fr = r[col] / pivot_row[col];
+                f[col][row] = fr;
+                for (x, p) in r.iter_mut().zip(pivot_row.iter()).skip(col) {
+                    *x -= fr * p;
+                }
+            }
+        }
+        Some(Elimination { active, n, idx, pivot, f, u: m })
+    }
+
+    /// [`solve_subset`] for right-hand side `b`: its operations on the b column only.
+    fn solve(&self, b: &[f64; 3]) -> Option<[f64; 3]> {
+        let n = self.n;
+        let mut r3 = [0.0f64; 3];
+        for r in 0..n {
+            r3[r] = -b[self.idx[r]];
+        }
+        for col in 0..n {
+            r3.swap(col, self.pivot[col]);
+            let p = r3[col];
+            for row in col + 1..n {
+                r3[row] -= self.f[col][row] * p;
+            }
+        }
+        let mut xs = [0.0f64; 3];
+        for r in (0..n).rev() {
+            let s: f64 = (r + 1..n).map(|c| self.u[r][c] * xs[c]).sum();
+            xs[r] = (r3[r] - s) / self.u[r][r];
+        }
+        let mut x = [0.0; 3];
+        for k in 0..n {
+            x[self.idx[k]] = xs[k];
+        }
+        x.iter().all(|v| v.is_finite()).then_some(x)
     }
 }
 
@@ -235,5 +378,36 @@ mod tests {
             assert!((il[0] * (lf[0] - sol.lever_rate[0]) - g * x[0]).abs() < 1e-12);
             assert!((s.wheel_inertia * (sol.wheel_rate - wf) - (x[0] + x[1] + x[2])).abs() < 1e-9);
         }
+    }
+    /// The prepared solver gives [`ClutchSystem::solve`]'s solution bit for bit: random free
+    /// rates (every active set occurs), gear ratios and a disabled clutch.
+    #[test]
+    fn prepared_solver_equals_the_enumeration_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut sets = std::collections::BTreeSet::new();
+        for (g, enabled) in [(1.0, true), (2.5, true), (0.4, true), (1.0, false)] {
+            let sys = ClutchSystem { clutch_enabled: enabled, ..sys(g) };
+            let prep = PreparedClutch::new(sys);
+            for _ in 0..20000 {
+                let lf = [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)];
+                let wf = if rng.random_range(0.0..1.0) < 0.1 { 0.0 } else { rng.random_range(-2.0..3.0) };
+                let (x, y) = (sys.solve(lf, wf), prep.solve(lf, wf));
+                let b = |s: &ClutchSolution| {
+                    [
+                        s.lever_rate[0],
+                        s.lever_rate[1],
+                        s.wheel_rate,
+                        s.clutch_impulse[0],
+                        s.clutch_impulse[1],
+                        s.ratchet_impulse,
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(b(&x), b(&y), "{lf:?} {wf}");
+                assert_eq!((x.engaged, x.ratchet), (y.engaged, y.ratchet));
+                sets.insert((x.engaged, x.ratchet));
+            }
+        }
+        assert!(sets.len() >= 6, "{sets:?}");
     }
 }

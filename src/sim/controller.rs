@@ -172,6 +172,8 @@ pub struct Controller<'m> {
     feeds: Vec<f64>,
     n_out: Vec<f64>,
     tau: Vec<f64>,
+    /// g(q) of the last step (N·m), with gravity feedback.
+    g: Vec<f64>,
     switches: usize,
 }
 
@@ -194,6 +196,7 @@ impl<'m> Controller<'m> {
             feeds: vec![0.0; n],
             n_out: vec![0.0; n],
             tau: vec![0.0; n],
+            g: vec![0.0; n],
             switches: 0,
             params,
         })
@@ -201,6 +204,11 @@ impl<'m> Controller<'m> {
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The model the controller was built for.
+    pub fn model(&self) -> &'m Model {
+        self.model
     }
 
     /// Phase changes so far.
@@ -258,13 +266,33 @@ impl<'m> Controller<'m> {
         if q.len() != n || qd.len() != n {
             return Err(DynamicsError::Length { what: "q/qd", expected: n, got: q.len().min(qd.len()) });
         }
+        if self.params.gravity_feedback {
+            let mut g = std::mem::take(&mut self.g);
+            g.copy_from_slice(gravity_torques(self.model, &mut self.data, q)?);
+            self.step_with_gravity(q, qd, levers, dt, &g);
+            self.g = g;
+        } else {
+            self.step_with_gravity(q, qd, levers, dt, &[]);
+        }
+        Ok(&self.tau)
+    }
+
+    /// Whether the feedback includes the gravity torques g(q) ([`ControllerParams::gravity_feedback`]).
+    pub fn uses_gravity(&self) -> bool {
+        self.params.gravity_feedback
+    }
+
+    /// [`Controller::step`] with the gravity torques `g` = g(q) (N·m) computed by the caller
+    /// (the lane batch, [`super::batch`], computes them for all its lanes at once); `g` is
+    /// ignored without gravity feedback. Lengths are the caller's to check.
+    pub(crate) fn step_with_gravity(&mut self, q: &[f64], qd: &[f64], levers: &LeverSense, dt: f64, g: &[f64]) {
+        let n = self.model.nq();
         self.update_phase(levers);
         let ph = match self.phase {
             Phase::Push => &self.params.push,
             Phase::Recovery => &self.params.recovery,
         };
         if self.params.gravity_feedback {
-            let g = gravity_torques(self.model, &mut self.data, q)?;
             for i in 0..n {
                 self.feeds[i] = ph.k[i] * q[i] + ph.c[i] * qd[i] + ph.p[i] + g[i];
             }
@@ -279,7 +307,6 @@ impl<'m> Controller<'m> {
             let [lo, hi] = self.params.limits[i];
             self.tau[i] = (self.params.gain[i] * self.n_out[i]).clamp(lo, hi);
         }
-        Ok(&self.tau)
     }
 }
 

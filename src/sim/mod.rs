@@ -3,6 +3,7 @@
 //! oscillator controller ([`controller`]), run by one step loop ([`run`]). Errors: [`SimError`]
 //! (a plant parameter out of range is a [`crate::settings::SettingError`] keyed `plant.<field>`).
 
+pub mod batch;
 pub mod chair;
 pub mod clutch;
 pub mod controller;

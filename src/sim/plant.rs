@@ -151,6 +151,7 @@ use super::clutch::{ClutchSolution, ClutchSystem};
 use crate::anthro::arm_urdf::ArmModelParams;
 use crate::dynamics::{self, Data, ExternalWrench};
 use crate::model::Model;
+use crate::real::{Real, m3, v3};
 use crate::settings::SettingError;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -417,7 +418,7 @@ pub struct StepInfo {
 }
 
 impl StepInfo {
-    fn nan() -> StepInfo {
+    pub(crate) fn nan() -> StepInfo {
         StepInfo {
             clutch_engaged: [false; 2],
             clutch_torque: [f64::NAN; 2],
@@ -482,6 +483,29 @@ pub fn joint_limit_torque(q: f64, qd: f64, lower: f64, upper: f64, k: f64, c: f6
         return (0.0, 0.0);
     };
     (-k * excess - c * qd, excess)
+}
+
+/// World position of frame `frame`'s origin from the joint placements in `data.o_mi` (run
+/// forward kinematics first), m; over `f64` or a lane batch.
+#[inline(always)]
+pub(crate) fn frame_origin<T: Real>(model: &Model, data: &Data<T>, frame: usize) -> Vector3<T> {
+    let f = &model.frames()[frame];
+    let t = v3::<T>(&f.placement.translation);
+    match f.parent {
+        Some(j) => data.o_mi[j].transform_point(&t),
+        None => t,
+    }
+}
+
+/// World rotation of frame `frame` from the joint placements in `data.o_mi`.
+#[inline(always)]
+pub(crate) fn frame_rotation<T: Real>(model: &Model, data: &Data<T>, frame: usize) -> Matrix3<T> {
+    let f = &model.frames()[frame];
+    let r = m3::<T>(&f.placement.rotation);
+    match f.parent {
+        Some(j) => data.o_mi[j].rotation * r,
+        None => r,
+    }
 }
 
 impl<'m> Plant<'m> {
@@ -563,11 +587,7 @@ impl<'m> Plant<'m> {
 
     /// World rotation of grip frame `side` from the joint placements in `data.o_mi`.
     fn grip_rotation(&self, side: usize) -> Matrix3<f64> {
-        let f = &self.model.frames()[self.grip[side]];
-        match f.parent {
-            Some(j) => self.data.o_mi[j].rotation * f.placement.rotation,
-            None => f.placement.rotation,
-        }
+        frame_rotation(self.model, &self.data, self.grip[side])
     }
 
     /// The joint position limits (rad, model order): (lower, upper).
@@ -578,11 +598,12 @@ impl<'m> Plant<'m> {
     /// World position of grip frame `side`'s origin from the joint placements in `data.o_mi`
     /// (run forward kinematics first), m.
     fn grip_world(&self, side: usize) -> V3 {
-        let f = &self.model.frames()[self.grip[side]];
-        match f.parent {
-            Some(j) => self.data.o_mi[j].transform_point(&f.placement.translation),
-            None => f.placement.translation,
-        }
+        frame_origin(self.model, &self.data, self.grip[side])
+    }
+
+    /// The grip frames (right, left) of the model.
+    pub(crate) fn grip_frames(&self) -> [usize; 2] {
+        self.grip
     }
 
     /// Advances `state` by one step dt with joint torques `tau` (N·m, model order). Does not
@@ -595,11 +616,6 @@ impl<'m> Plant<'m> {
             return StepInfo::nan();
         }
         self.tau.copy_from_slice(tau);
-        let p = &self.params;
-        let dt = p.dt_s;
-        let (k, c, len) = (p.grip_stiffness_n_per_m, p.grip_damping_ns_per_m, p.lever_length_m);
-        let (kr, cr) = (p.grip_rot_stiffness_nm_per_rad, p.grip_rot_damping_nms_per_rad);
-        let gravity = model.gravity();
         // grip springs from the positions and velocities at the start of the step
         if dynamics::forward_kinematics_velocity(model, &mut self.data, &state.q, &state.qd).is_err() {
             return StepInfo::nan();
@@ -612,38 +628,84 @@ impl<'m> Plant<'m> {
             let Ok(vel) = dynamics::frame_velocity_world(model, &self.data, self.grip[s], &V3::zeros()) else {
                 return StepInfo::nan();
             };
-            let (x, et) = lever_axes(state.lever_angle[s]);
-            let ph = self.pivot[s] + x * len;
-            let vh = et * (len * state.lever_rate[s]);
-            let e = pg - ph;
-            let f_hand = -(e * k) - (vel.lin - vh) * c;
+            let (f_hand, m_hand, t) = self.grip_load(s, state, &pg, &vel, &self.grip_rotation(s), &mut info);
             self.fext[s].force = f_hand;
-            info.grip_force[s] = [f_hand.x, f_hand.y, f_hand.z];
-            info.grip_error[s] = e.norm();
-            // the rotational grip: the hand's handle axis towards the handle's, a pure moment
-            let a_hand = V3::from(state.grip_axis_in_hand[s]);
-            let (m_hand, angle) = if kr > 0.0 && a_hand != V3::zeros() {
-                let a_h = self.grip_rotation(s) * a_hand;
-                // the lever turns about −Z as θ grows (x(θ) = (sin θ, cos θ, 0)): ω_lever = −θ̇ ẑ
-                let w_rel = vel.ang + V3::z() * state.lever_rate[s];
-                grip_rotation_moment(&a_h, &self.handle_axis(state.lever_angle[s]), &w_rel, kr, cr)
-            } else {
-                (V3::zeros(), 0.0)
-            };
             self.fext[s].moment = m_hand;
-            info.grip_moment[s] = [m_hand.x, m_hand.y, m_hand.z];
-            info.grip_angle[s] = angle;
-            // the lever gets −m_hand; its generalised torque about θ is (−m_hand)·(−ẑ)
-            *torque = len * et.dot(&(-f_hand)) + m_hand.z + p.lever_mass_kg * p.lever_com_m * gravity.dot(&et);
+            *torque = t;
         }
-        // passive joint limits on top of the controller's torques
+        let mut tau = std::mem::take(&mut self.tau);
+        self.add_limit_torques(&state.q, &state.qd, &mut tau, &mut info);
+        self.tau = tau;
+        let Ok(qdd) = dynamics::aba(model, &mut self.data, &state.q, &state.qd, &self.tau, &self.fext) else {
+            return StepInfo::nan();
+        };
+        // (the borrow of self.data ends with the copy)
+        for (v, a) in state.qd.iter_mut().zip(qdd) {
+            *v += self.params.dt_s * a;
+        }
+        self.finish_step(state, lever_torque, &mut info, |l, w| self.clutch.solve(l, w));
+        info
+    }
+
+    /// The clutch/ratchet system of the plant's parameters.
+    pub(crate) fn clutch_system(&self) -> ClutchSystem {
+        self.clutch
+    }
+
+    /// The grip of hand `side` at the start of a step (see the module docs): from the grip
+    /// frame's world origin `pg`, its world velocity `vel` and world rotation `r_grip`, the
+    /// linear and rotational spring-damper's force and moment on the hand (world axes) and the
+    /// lever's generalised torque (grip and lever gravity); records the grip's force, error,
+    /// moment and angle in `info`. The one grip computation of [`Plant::step`] and of the lane
+    /// batch ([`super::batch`]).
+    pub(crate) fn grip_load(
+        &self,
+        s: usize,
+        state: &PlantState,
+        pg: &V3,
+        vel: &dynamics::Motion,
+        r_grip: &Matrix3<f64>,
+        info: &mut StepInfo,
+    ) -> (V3, V3, f64) {
+        let p = &self.params;
+        let (k, c, len) = (p.grip_stiffness_n_per_m, p.grip_damping_ns_per_m, p.lever_length_m);
+        let (kr, cr) = (p.grip_rot_stiffness_nm_per_rad, p.grip_rot_damping_nms_per_rad);
+        let gravity = self.model.gravity();
+        let (x, et) = lever_axes(state.lever_angle[s]);
+        let ph = self.pivot[s] + x * len;
+        let vh = et * (len * state.lever_rate[s]);
+        let e = pg - ph;
+        let f_hand = -(e * k) - (vel.lin - vh) * c;
+        info.grip_force[s] = [f_hand.x, f_hand.y, f_hand.z];
+        info.grip_error[s] = e.norm();
+        // the rotational grip: the hand's handle axis towards the handle's, a pure moment
+        let a_hand = V3::from(state.grip_axis_in_hand[s]);
+        let (m_hand, angle) = if kr > 0.0 && a_hand != V3::zeros() {
+            let a_h = r_grip * a_hand;
+            // the lever turns about −Z as θ grows (x(θ) = (sin θ, cos θ, 0)): ω_lever = −θ̇ ẑ
+            let w_rel = vel.ang + V3::z() * state.lever_rate[s];
+            grip_rotation_moment(&a_h, &self.handle_axis(state.lever_angle[s]), &w_rel, kr, cr)
+        } else {
+            (V3::zeros(), 0.0)
+        };
+        info.grip_moment[s] = [m_hand.x, m_hand.y, m_hand.z];
+        info.grip_angle[s] = angle;
+        // the lever gets −m_hand; its generalised torque about θ is (−m_hand)·(−ẑ)
+        let torque = len * et.dot(&(-f_hand)) + m_hand.z + p.lever_mass_kg * p.lever_com_m * gravity.dot(&et);
+        (f_hand, m_hand, torque)
+    }
+
+    /// Adds the passive joint-limit torques of (q, qd) to `tau` (N·m) and records the largest in
+    /// `info` (see the module docs).
+    pub(crate) fn add_limit_torques(&self, q: &[f64], qd: &[f64], tau: &mut [f64], info: &mut StepInfo) {
         info.limit_torque_max = 0.0;
+        let p = &self.params;
         let (kl, cl) = (p.joint_limit_stiffness_nm_per_rad, p.joint_limit_damping_nms_per_rad);
         if kl > 0.0 {
-            for i in 0..n {
-                let (t, _) = joint_limit_torque(state.q[i], state.qd[i], self.lower[i], self.upper[i], kl, cl);
+            for i in 0..q.len() {
+                let (t, _) = joint_limit_torque(q[i], qd[i], self.lower[i], self.upper[i], kl, cl);
                 if t != 0.0 {
-                    self.tau[i] += t;
+                    tau[i] += t;
                     if t.abs() > info.limit_torque_max {
                         info.limit_torque_max = t.abs();
                         info.limit_joint = Some(i);
@@ -651,19 +713,29 @@ impl<'m> Plant<'m> {
                 }
             }
         }
-        let Ok(qdd) = dynamics::aba(model, &mut self.data, &state.q, &state.qd, &self.tau, &self.fext) else {
-            return StepInfo::nan();
-        };
-        for (v, a) in state.qd.iter_mut().zip(qdd) {
-            *v += dt * a;
-        }
+    }
+
+    /// The rest of a step once the arms' rates are updated (qd += dt qdd): the levers' free
+    /// rates from `lever_torque`, the wheel's from the resistance, the clutch/ratchet impulses,
+    /// then all positions and the time; records the clutch and ratchet in `info`.
+    /// `solve` is the clutch/ratchet solver ([`ClutchSystem::solve`] or its prepared form, the
+    /// same numbers).
+    pub(crate) fn finish_step(
+        &self,
+        state: &mut PlantState,
+        lever_torque: [f64; 2],
+        info: &mut StepInfo,
+        solve: impl Fn([f64; 2], f64) -> ClutchSolution,
+    ) {
+        let p = &self.params;
+        let dt = p.dt_s;
         let il = p.lever_inertia_kgm2;
         let lever_free =
             [state.lever_rate[0] + dt * lever_torque[0] / il, state.lever_rate[1] + dt * lever_torque[1] / il];
         let r = p.wheel_radius_m;
         let m_eq = self.clutch.wheel_inertia;
         let wheel_free = state.wheel_rate - dt * (self.slope_force + self.rolling_force) * r / m_eq;
-        let sol: ClutchSolution = self.clutch.solve(lever_free, wheel_free);
+        let sol: ClutchSolution = solve(lever_free, wheel_free);
         state.lever_rate = sol.lever_rate;
         state.wheel_rate = sol.wheel_rate;
         // positions with the new velocities
@@ -682,7 +754,6 @@ impl<'m> Plant<'m> {
         info.ratchet_engaged = sol.ratchet;
         // the ratchet impulse also cancels the rolling-friction impulse at rest: net reaction
         info.ratchet_torque = sol.ratchet_impulse / dt;
-        info
     }
 
     /// Total mechanical energy of `state`, J: arms kinetic + potential (model gravity, world

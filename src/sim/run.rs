@@ -83,7 +83,12 @@ impl std::fmt::Display for DivergenceCause {
 
 /// The first failed check of the state after a step (see the module docs); `t_before` the time
 /// of the state the step started from (the grip errors in `info` are of that state).
-fn check_state(plant: &Plant, state: &PlantState, info: &StepInfo, t_before: f64) -> Option<(f64, DivergenceCause)> {
+pub(crate) fn check_state(
+    plant: &Plant,
+    state: &PlantState,
+    info: &StepInfo,
+    t_before: f64,
+) -> Option<(f64, DivergenceCause)> {
     let t = state.t;
     let lists: [(&'static str, &[f64]); 6] = [
         ("q", &state.q),

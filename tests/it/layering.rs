@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// The floors, lowest first; a module may import only modules of lower floors.
 const FLOORS: &[&[&str]] = &[
     // pure values, no I/O policy
-    &["types", "settings", "atomic", "series", "signal", "stats", "paper"],
+    &["types", "settings", "atomic", "series", "signal", "stats", "paper", "real"],
     // bytes <-> TimeSeries
     &["readers", "parquet_io"],
     // plain column tables (Parquet, CSV, Markdown)
