@@ -56,7 +56,8 @@ pub fn v3<T: Real>(v: &Vector3<f64>) -> Vector3<T> {
 /// A model matrix in every lane.
 #[inline(always)]
 pub fn m3<T: Real>(m: &Matrix3<f64>) -> Matrix3<T> {
-    m.map(T::c)
+    let c = |r: usize, k: usize| T::c(m[(r, k)]);
+    Matrix3::new(c(0, 0), c(0, 1), c(0, 2), c(1, 0), c(1, 1), c(1, 2), c(2, 0), c(2, 1), c(2, 2))
 }
 
 /// Lane `l` of a lane vector.

@@ -242,9 +242,12 @@ impl<T: Real> ArticulatedInertia<T> {
 impl<T: Real> std::ops::AddAssign for ArticulatedInertia<T> {
     #[inline(always)]
     fn add_assign(&mut self, o: ArticulatedInertia<T>) {
-        self.a += o.a;
-        self.b += o.b;
-        self.c += o.c;
+        // element by element, as nalgebra's `+=` (written out: it is not inlined for lanes)
+        for (m, n) in [(&mut self.a, &o.a), (&mut self.b, &o.b), (&mut self.c, &o.c)] {
+            for (x, y) in m.iter_mut().zip(n.iter()) {
+                *x += *y;
+            }
+        }
     }
 }
 
