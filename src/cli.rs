@@ -155,14 +155,16 @@ pub enum Command {
         #[arg(long, short = 'j')]
         jobs: Option<usize>,
     },
-    /// Benchmarks: `ingest` (long-trial scale, memory), `noop` (cached run time),
+    /// Benchmarks: `ingest` (long-trial scale, memory), `noop` (cached run time), `run` (a full
+    /// `pipeline run` of --config's project copied to --dir with empty derived/ and reports/:
+    /// wall time, peak RSS, seconds per stage summed over subjects; --repeats runs, the median),
     /// `dynamics` (FK, Jacobians, RNEA, ABA, CRBA on --urdf, anchors' RESULT format) or
     /// `ik` (the anchors' IK workload: --urdf and --ik-csv from ../shared/anchors) or
     /// `measure` (ik + id stages on a generated trial of --minutes, in --dir) or `sim` (one
     /// simulation step: controller + plant, --iters steps) or `optimize` (the paper's GA setting,
     /// 30 x --generations x 1 s at 1 ms; --algorithm ga|cmaes; threads from RAYON_NUM_THREADS).
     Bench {
-        #[arg(value_parser = ["ingest", "noop", "dynamics", "ik", "measure", "sim", "optimize"])]
+        #[arg(value_parser = ["ingest", "noop", "run", "dynamics", "ik", "measure", "sim", "optimize"])]
         what: String,
         /// optimize: ga or cmaes.
         #[arg(long, default_value = "ga")]
@@ -194,12 +196,14 @@ pub enum Command {
         /// ingest: number of markers.
         #[arg(long, default_value_t = 60)]
         markers: usize,
-        /// ingest, measure: work folder (measure uses <dir>/measure).
-        #[arg(long, default_value = "target/bench-ingest")]
-        dir: PathBuf,
-        /// noop: number of timed runs.
-        #[arg(long, default_value_t = 10)]
-        repeats: usize,
+        /// ingest, measure, run: work folder (default target/bench-ingest, measure uses
+        /// <dir>/measure; run: target/bench-run, its derived/ and reports/ emptied).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+        /// noop: number of timed runs (default 10); run: runs from scratch, the median reported
+        /// (default 1).
+        #[arg(long)]
+        repeats: Option<usize>,
     },
 }
 
@@ -406,6 +410,9 @@ fn dispatch(cli: Cli) -> i32 {
             dir,
             repeats,
         } => {
+            let dir = dir.unwrap_or_else(|| {
+                PathBuf::from(if what == "run" { "target/bench-run" } else { "target/bench-ingest" })
+            });
             let r = match what.as_str() {
                 "optimize" => {
                     crate::bench::bench_optimize(&algorithm, generations.min(100_000), sigma0, !full_covariance)
@@ -415,7 +422,8 @@ fn dispatch(cli: Cli) -> i32 {
                 "sim" => crate::bench::bench_sim(iters.min(100_000)),
                 "ingest" => crate::bench::bench_ingest(&dir, minutes, rate_hz, markers),
                 "dynamics" => crate::bench::dynamics::bench_dynamics(&urdf, iters),
-                _ => crate::bench::bench_noop(&cli.config, repeats),
+                "run" => crate::bench::bench_run(&cli.config, &dir, repeats.unwrap_or(1)),
+                _ => crate::bench::bench_noop(&cli.config, repeats.unwrap_or(10)),
             };
             match r {
                 Ok(text) => {

@@ -4,6 +4,11 @@
 //!   float, with gaps), then runs `pipeline run` (ingest + preprocess) on it in a child
 //!   process and reports wall time, frames/s and the child's peak resident memory.
 //! * `bench noop`: times `pipeline run` on an up-to-date project (nothing to do).
+//! * `bench run`: times a full `pipeline run` from scratch: the project of `--config` (the config
+//!   file and the raw files its trials name) copied into a scratch folder with empty derived/
+//!   and reports/, `pipeline run --quiet` there in a child process: wall time, the child's peak
+//!   RSS and, from the runner's stage-times hook ([`crate::stages::runner::STAGE_TIMES_ENV`]),
+//!   each stage's wall time summed over the subjects.
 //! * `bench measure`: the measurement stages on the sample's kind of data: one generated
 //!   subject (`pipeline synth`, 60 s at 120 Hz), its propulsion trial repeated end to end to
 //!   the asked length (markers and lever CSV; the joins are jumps the IK absorbs), then
@@ -111,6 +116,15 @@ pub fn write_long_trial(path: &Path, minutes: f64, rate: f64, markers: usize, se
 }
 
 fn run_child(config: &Path, extra: &[&str]) -> Result<(f64, Option<u64>, String), BenchError> {
+    run_child_env(config, extra, &[])
+}
+
+/// [`run_child`] with extra environment variables for the child.
+fn run_child_env(
+    config: &Path,
+    extra: &[&str],
+    env: &[(&str, &std::ffi::OsStr)],
+) -> Result<(f64, Option<u64>, String), BenchError> {
     let exe = std::env::current_exe().map_err(io(Path::new("the current executable")))?;
     let t = Instant::now();
     let exe_name = exe.clone();
@@ -119,6 +133,7 @@ fn run_child(config: &Path, extra: &[&str]) -> Result<(f64, Option<u64>, String)
         .arg(config)
         .args(extra)
         .env("PROPEL_REPORT_PEAK_RSS", "1")
+        .envs(env.iter().copied())
         .output()
         .map_err(io(&exe_name))?;
     let wall = t.elapsed().as_secs_f64();
@@ -348,6 +363,178 @@ pub fn bench_noop(config: &Path, repeats: usize) -> Result<String, BenchError> {
     ))
 }
 
+/// One stage's wall time summed over the subjects of a run (`scope` "group" for the group stages).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageTotal {
+    pub stage: String,
+    pub group: bool,
+    pub seconds: f64,
+    pub count: usize,
+}
+
+/// Parses the runner's stage-times file (`subject\tstage\tseconds` lines, see
+/// [`crate::stages::runner`]) into per-stage totals, largest first (ties by name).
+pub fn stage_totals(text: &str) -> Result<Vec<StageTotal>, String> {
+    let mut by: std::collections::BTreeMap<(String, bool), (f64, usize)> = Default::default();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let bad = || format!("line {}: expected subject<TAB>stage<TAB>seconds, got {line:?}", i + 1);
+        let mut f = line.split('\t');
+        let (Some(scope), Some(stage), Some(secs), None) = (f.next(), f.next(), f.next(), f.next()) else {
+            return Err(bad());
+        };
+        let secs: f64 = secs.trim().parse().map_err(|_| bad())?;
+        if !secs.is_finite() || secs < 0.0 {
+            return Err(bad());
+        }
+        let e = by.entry((stage.to_string(), scope == "group")).or_default();
+        e.0 += secs;
+        e.1 += 1;
+    }
+    let mut out: Vec<StageTotal> =
+        by.into_iter().map(|((stage, group), (seconds, count))| StageTotal { stage, group, seconds, count }).collect();
+    out.sort_by(|a, b| b.seconds.total_cmp(&a.seconds).then_with(|| a.stage.cmp(&b.stage)));
+    Ok(out)
+}
+
+/// A relative path that stays below its base (no `..`, no root).
+fn stays_inside(p: &Path) -> bool {
+    p.is_relative()
+        && p.components().all(|c| matches!(c, std::path::Component::Normal(_) | std::path::Component::CurDir))
+}
+
+/// Copies the project of `config` into `dir`: the config file and the relative files its trials
+/// name (absolute ones are read where they are). Returns the copy's config path.
+fn copy_project(cfg: &crate::config::Config, dir: &Path) -> Result<PathBuf, BenchError> {
+    let usage = |m: String| BenchError::Usage(m);
+    for (key, p) in [("derived_dir", &cfg.project.derived_dir), ("reports_dir", &cfg.project.reports_dir)] {
+        if !stays_inside(p) || p.as_os_str().is_empty() {
+            return Err(usage(format!(
+                "bench run: [project] {key} = {:?} must be a folder inside the project",
+                p.display()
+            )));
+        }
+    }
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    if canon(dir).is_some() && canon(dir) == canon(&cfg.root) {
+        return Err(usage(format!("bench run: --dir {} is the project itself", dir.display())));
+    }
+    let name = cfg.path.file_name().map_or_else(|| "pipeline.toml".into(), |n| n.to_os_string());
+    let to = dir.join(name);
+    std::fs::copy(&cfg.path, &to).map_err(io(&cfg.path))?;
+    let files = cfg.subjects.iter().flat_map(|s| &s.trials).flat_map(|t| [&t.markers, &t.forces, &t.offsets_from]);
+    for p in files.flatten().filter(|p| p.is_relative()) {
+        if !stays_inside(p) {
+            return Err(usage(format!(
+                "bench run: {} is outside the project; give it as an absolute path",
+                p.display()
+            )));
+        }
+        let dst = dir.join(p);
+        if let Some(parent) = dst.parent() {
+            std::fs::create_dir_all(parent).map_err(io(parent))?;
+        }
+        std::fs::copy(cfg.resolve(p), &dst).map_err(io(&cfg.resolve(p)))?;
+    }
+    Ok(to)
+}
+
+/// `bench run`: `pipeline run --quiet` on a copy of the project of `config` in `dir` with empty
+/// derived/ and reports/, `repeats` times (each from scratch): wall time (median, min), the
+/// child's peak RSS (the largest) and each stage's wall time summed over the subjects (the
+/// median over the repeats), largest first with its share of all stage time. Stage times come
+/// from the runner's [`crate::stages::runner::STAGE_TIMES_ENV`] hook. Subjects run in parallel,
+/// so the stage times add up to more than the wall time on more than one thread.
+pub fn bench_run(config: &Path, dir: &Path, repeats: usize) -> Result<String, BenchError> {
+    let cfg = crate::config::Config::load(config)?;
+    let cfg_copy = copy_project(&cfg, dir)?;
+    let times = dir.join("stage_times.tsv");
+    let mut walls = Vec::new();
+    let mut rss: Option<u64> = None;
+    let mut runs: Vec<Vec<StageTotal>> = Vec::new();
+    for _ in 0..repeats.max(1) {
+        for d in [&cfg.project.derived_dir, &cfg.project.reports_dir] {
+            let d = dir.join(d);
+            match std::fs::remove_dir_all(&d) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&d)(e)),
+                _ => {}
+            }
+            std::fs::create_dir_all(&d).map_err(io(&d))?;
+        }
+        match std::fs::remove_file(&times) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&times)(e)),
+            _ => {}
+        }
+        let env = [(crate::stages::runner::STAGE_TIMES_ENV, times.as_os_str())];
+        let (wall, kb, _) = run_child_env(&cfg_copy, &["run", "--quiet"], &env)?;
+        walls.push(wall);
+        rss = rss.max(kb);
+        let text = std::fs::read_to_string(&times).map_err(io(&times))?;
+        runs.push(stage_totals(&text).map_err(|message| BenchError::Format { path: times.clone(), message })?);
+    }
+    let totals = median_totals(&runs);
+    let stage_sum: f64 = totals.iter().map(|t| t.seconds).sum();
+    let mut sorted = walls.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (med, min) = (sorted[sorted.len() / 2], sorted[0]);
+    let threads = rayon::current_num_threads();
+    let subjects = cfg.subjects.len();
+    let mut out = format!(
+        "`pipeline run` on a copy of {} in {} ({subjects} subjects, clean derived/, {threads} threads, {} run(s)):\n\
+         wall: median {med:.2} s, min {min:.2} s; peak RSS {}\n\
+         stage time summed over subjects: {stage_sum:.2} s ({:.2} x the median wall time)\n\
+         {:<20} {:>5} {:>10} {:>7} {:>10}\n",
+        config.display(),
+        dir.display(),
+        walls.len(),
+        rss.map_or("?".to_string(), |k| format!("{:.0} MB", k as f64 / 1024.0)),
+        stage_sum / med,
+        "stage",
+        "runs",
+        "seconds",
+        "share",
+        "s per run",
+    );
+    for t in &totals {
+        let name = if t.group { format!("{} (group)", t.stage) } else { t.stage.clone() };
+        out.push_str(&format!(
+            "{name:<20} {:>5} {:>10.2} {:>6.1}% {:>10.3}\n",
+            t.count,
+            t.seconds,
+            100.0 * t.seconds / stage_sum.max(f64::MIN_POSITIVE),
+            t.seconds / t.count.max(1) as f64
+        ));
+    }
+    out.push_str(&format!(
+        "RESULT|propel|sample|pipeline_run|{med:.3}|{min:.3}|s|{subjects} subjects, clean derived/, {threads} threads"
+    ));
+    Ok(out)
+}
+
+/// Per stage, the median over the runs of its summed seconds (a stage missing from a run counts
+/// 0 s there); the count of the first run that has it. Largest first.
+fn median_totals(runs: &[Vec<StageTotal>]) -> Vec<StageTotal> {
+    let mut keys: Vec<(String, bool, usize)> = Vec::new();
+    for t in runs.iter().flatten() {
+        if !keys.iter().any(|k| k.0 == t.stage && k.1 == t.group) {
+            keys.push((t.stage.clone(), t.group, t.count));
+        }
+    }
+    let mut out: Vec<StageTotal> = keys
+        .into_iter()
+        .map(|(stage, group, count)| {
+            let mut v: Vec<f64> = runs
+                .iter()
+                .map(|r| r.iter().find(|t| t.stage == stage && t.group == group).map_or(0.0, |t| t.seconds))
+                .collect();
+            v.sort_by(f64::total_cmp);
+            StageTotal { seconds: v[v.len() / 2], stage, group, count }
+        })
+        .collect();
+    out.sort_by(|a, b| b.seconds.total_cmp(&a.seconds).then_with(|| a.stage.cmp(&b.stage)));
+    out
+}
+
 /// `bench optimize`: the paper's optimisation setting on the sample's seating (1.71 m, 57.6 kg,
 /// lever 0.375 m, 6° slope): `algorithm` ("ga": population 30, `generations` generations, or
 /// "cmaes" with the same evaluation budget), 1 s horizon at 1 ms, the paper's torque limits, two
@@ -415,4 +602,34 @@ pub fn bench_optimize(algorithm: &str, generations: usize, sigma0: f64, diagonal
         wall,
         generations
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The runner's stage-times lines add up per stage (subjects summed, group stages apart),
+    /// largest first; a malformed line is an error that names it.
+    #[test]
+    fn stage_times_are_summed_per_stage() {
+        let text = "S01\tingest\t0.5\nS02\tingest\t0.25\nS01\tik\t2.0\n\ngroup\tgroup\t1.0\n";
+        let t = stage_totals(text).unwrap();
+        let row = |s: &str| t.iter().find(|x| x.stage == s).unwrap().clone();
+        assert_eq!(t.iter().map(|x| x.stage.as_str()).collect::<Vec<_>>(), ["ik", "group", "ingest"]);
+        assert_eq!(row("ingest"), StageTotal { stage: "ingest".into(), group: false, seconds: 0.75, count: 2 });
+        assert!(row("group").group && row("group").count == 1);
+        let e = stage_totals("S01\tik\n").unwrap_err();
+        assert!(e.contains("line 1"), "{e}");
+        assert!(stage_totals("S01\tik\tfast\n").is_err());
+        let med = median_totals(&[t.clone(), stage_totals("S01\tik\t4.0\n").unwrap(), t]);
+        assert_eq!(med[0].seconds, 2.0);
+        assert_eq!(med.iter().find(|x| x.stage == "ingest").unwrap().seconds, 0.75);
+    }
+
+    /// Only relative paths without `..` are copied into the scratch project.
+    #[test]
+    fn only_paths_inside_the_project_are_copied() {
+        assert!(stays_inside(Path::new("raw/S01/a.c3d")) && stays_inside(Path::new("./derived")));
+        assert!(!stays_inside(Path::new("../raw/a.c3d")) && !stays_inside(Path::new("/raw/a.c3d")));
+    }
 }

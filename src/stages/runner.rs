@@ -9,6 +9,17 @@
 //! leaves either the old state (stale, re-run next time) or the new one, never a partial file
 //! that looks fresh. A failed stage removes its old outputs, so nothing downstream reads a result
 //! that no longer matches its inputs.
+//!
+//! Stage timing for benchmarks (`pipeline bench run`): when the environment variable
+//! [`STAGE_TIMES_ENV`] (`PROPEL_STAGE_TIMES`) names a file, every stage that is executed (not
+//! skipped as fresh) appends one line `<subject or "group">\t<stage>\t<seconds>\n` to it: the wall
+//! time of evaluating and running the stage, committing its outputs and saving the manifest,
+//! less the stages nested in it on the same thread. (A rayon worker waiting inside a stage's
+//! parallel loop steals queued work, which can be another subject's whole run: without the
+//! subtraction, that subject's stages would be counted twice, once in the stage it ran inside.)
+//! The file is opened in append mode and each line is one `write_all`, so subjects running in
+//! parallel do not interleave within a line. Nothing else changes: the durations are never written
+//! to manifests or outputs.
 
 use super::manifest::{FileRecord, Hasher, Manifest, RunStatus, StageRecord, config_diff, fingerprint};
 use super::{
@@ -17,6 +28,63 @@ use super::{
 use crate::config::{Config, Subject};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The environment variable naming the stage-times file (see the module docs).
+pub const STAGE_TIMES_ENV: &str = "PROPEL_STAGE_TIMES";
+
+thread_local! {
+    /// Per active [`StageTimer`] of this thread (innermost last): the inclusive seconds of the
+    /// stages that ran nested in it.
+    static NESTED: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Wall time of one stage on this thread, less the stages nested in it (see the module docs).
+struct StageTimer {
+    started: Instant,
+}
+
+impl StageTimer {
+    fn start() -> StageTimer {
+        NESTED.with(|n| n.borrow_mut().push(0.0));
+        StageTimer { started: Instant::now() }
+    }
+
+    /// Seconds since the start, without the stages nested in this one so far.
+    fn self_seconds(&self) -> f64 {
+        let nested = NESTED.with(|n| n.borrow().last().copied().unwrap_or(0.0));
+        (self.started.elapsed().as_secs_f64() - nested).max(0.0)
+    }
+}
+
+impl Drop for StageTimer {
+    /// Ends the stage: its inclusive time counts as nested in the enclosing stage, if any.
+    fn drop(&mut self) {
+        let inclusive = self.started.elapsed().as_secs_f64();
+        NESTED.with(|n| {
+            let mut n = n.borrow_mut();
+            n.pop();
+            if let Some(outer) = n.last_mut() {
+                *outer += inclusive;
+            }
+        });
+    }
+}
+
+/// Appends `scope\tstage\tseconds` to the [`STAGE_TIMES_ENV`] file, when set.
+fn record_stage_time(scope: &str, stage: &str, seconds: f64) {
+    use std::io::Write;
+    let Some(path) = std::env::var_os(STAGE_TIMES_ENV) else { return };
+    let line = format!("{scope}\t{stage}\t{seconds:.6}\n");
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .and_then(|mut f| f.write_all(line.as_bytes()));
+    if let Err(e) = written {
+        eprintln!("error: {STAGE_TIMES_ENV}={}: {e}", Path::new(&path).display());
+    }
+}
 
 /// Freshness of one stage.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +140,8 @@ pub struct RunOptions {
 /// One stage bound to its scope (a subject or the group): what evaluation and execution need.
 trait Step {
     fn name(&self) -> &'static str;
+    /// The subject id, or "group".
+    fn scope(&self) -> &str;
     fn version(&self) -> u32;
     fn plan(&self) -> Result<Readiness, StageError>;
     fn run(&self, inputs: &Inputs, out: &mut Outputs) -> Result<String, StageError>;
@@ -88,6 +158,9 @@ struct SubjectStep<'a> {
 impl Step for SubjectStep<'_> {
     fn name(&self) -> &'static str {
         self.stage.name()
+    }
+    fn scope(&self) -> &str {
+        &self.ctx.subject.id
     }
     fn version(&self) -> u32 {
         self.stage.version()
@@ -114,6 +187,9 @@ struct GroupStep<'a> {
 impl Step for GroupStep<'_> {
     fn name(&self) -> &'static str {
         self.stage.name()
+    }
+    fn scope(&self) -> &str {
+        "group"
     }
     fn version(&self) -> u32 {
         self.stage.version()
@@ -230,6 +306,7 @@ fn evaluate(
 
 /// Evaluates and, when stale (or forced), runs one stage; the manifest is updated.
 fn run_step(step: &dyn Step, cfg: &Config, force: bool, manifest: &mut Manifest, hasher: &mut Hasher) -> Action {
+    let timer = StageTimer::start();
     let (fresh, planned) = evaluate(step, cfg, manifest.stages.get(step.name()), hasher);
     if let Freshness::Waiting(why) = fresh {
         return Action::Waiting(why);
@@ -243,7 +320,11 @@ fn run_step(step: &dyn Step, cfg: &Config, force: bool, manifest: &mut Manifest,
     }
     let action = match planned {
         None => Action::Failed(fresh.describe()),
-        Some((plan, _)) => execute(step, cfg, plan, manifest, hasher),
+        Some((plan, _)) => {
+            let action = execute(step, cfg, plan, manifest, hasher);
+            record_stage_time(step.scope(), step.name(), timer.self_seconds());
+            action
+        }
     };
     if !matches!(action, Action::Failed(_)) {
         for f in step.resume_files() {
@@ -548,6 +629,21 @@ mod tests {
         assert_eq!(run_one(&honest, &ctx, false), Action::Ran("read".into()));
         assert_eq!(freshness(&honest, &ctx), Freshness::Fresh);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A stage timed inside another on the same thread (as when a rayon worker steals another
+    /// subject's run) is not counted in the outer one's time.
+    #[test]
+    fn nested_stage_time_is_not_counted_twice() {
+        let outer = StageTimer::start();
+        let inner = StageTimer::start();
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        drop(inner);
+        // The inner stage's 30 ms or more are not the outer one's.
+        let outer_self = outer.self_seconds();
+        assert!(outer_self + 0.03 <= outer.started.elapsed().as_secs_f64(), "{outer_self}");
+        drop(outer);
+        NESTED.with(|n| assert!(n.borrow().is_empty()));
     }
 
     /// The group stages join a run that includes everything they read: `group` after
