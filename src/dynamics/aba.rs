@@ -25,7 +25,6 @@ use nalgebra::Vector3;
 /// qd rad/s) under gravity and the external wrenches `fext` (may be empty). Written to
 /// `data.qdd` and returned. Also fills `li_mi`, `v`, `a`, `c`, `ia`, `f` (bias forces),
 /// `u_force`, `d_inv`, `u` (and `o_mi`, `fext` when `fext` is not empty).
-#[inline(always)]
 pub fn aba<'d, T: Real>(
     model: &Model,
     data: &'d mut Data<T>,

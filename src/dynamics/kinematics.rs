@@ -241,10 +241,17 @@ pub(crate) fn compose_world<T: Real>(k: &JointKin, op: &Placement<T>, x: &Placem
 }
 
 /// Joint placements `li_mi`, `o_mi` and world axes `axis_world` for q (rad).
-#[inline(always)]
 pub fn forward_kinematics<T: Real>(model: &Model, data: &mut Data<T>, q: &[T]) -> Result<(), DynamicsError> {
     data.check(model)?;
     check_len("q", q, model.nq())?;
+    placements(model, data, q);
+    Ok(())
+}
+
+/// [`forward_kinematics`] without the checks, always inlined (the lane batches compile it into
+/// their AVX2 step).
+#[inline(always)]
+pub(crate) fn placements<T: Real>(model: &Model, data: &mut Data<T>, q: &[T]) {
     for &i in &model.order {
         let k = &model.kin[i];
         let (x, sc) = joint_placement(k, q[i]);
@@ -260,11 +267,9 @@ pub fn forward_kinematics<T: Real>(model: &Model, data: &mut Data<T>, q: &[T]) -
         data.sc[i] = sc;
         data.o_mi[i] = o;
     }
-    Ok(())
 }
 
 /// [`forward_kinematics`] plus the body velocities `v` (joint frames) for qd (rad/s).
-#[inline(always)]
 pub fn forward_kinematics_velocity<T: Real>(
     model: &Model,
     data: &mut Data<T>,
@@ -273,6 +278,14 @@ pub fn forward_kinematics_velocity<T: Real>(
 ) -> Result<(), DynamicsError> {
     check_len("qd", qd, model.nv())?;
     forward_kinematics(model, data, q)?;
+    velocities(model, data, qd);
+    Ok(())
+}
+
+/// The body velocities of [`forward_kinematics_velocity`] after its placements, without the
+/// checks, always inlined (for the lane batches).
+#[inline(always)]
+pub(crate) fn velocities<T: Real>(model: &Model, data: &mut Data<T>, qd: &[T]) {
     for &i in &model.order {
         let k = &model.kin[i];
         let mut v = match k.parent {
@@ -282,7 +295,6 @@ pub fn forward_kinematics_velocity<T: Real>(
         v.ang += v3::<T>(&k.axis) * qd[i];
         data.v[i] = v;
     }
-    Ok(())
 }
 
 /// World placements `o_mf` of all frames, from `o_mi` (run [`forward_kinematics`] first).

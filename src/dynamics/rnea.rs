@@ -20,7 +20,6 @@ enum Target {
 }
 
 /// The shared passes; `qd`/`qdd` None mean zero.
-#[inline(always)]
 fn run<T: Real>(
     model: &Model,
     data: &mut Data<T>,
@@ -137,7 +136,6 @@ pub fn nonlinear_effects<'d>(
 
 /// Generalized gravity g(q) (N·m): the torques that hold the posture q (rad) still, the paper's
 /// INV(0, 0, θ). Written to `data.g` and returned.
-#[inline(always)]
 pub fn gravity_torques<'d, T: Real>(model: &Model, data: &'d mut Data<T>, q: &[T]) -> Result<&'d [T], DynamicsError> {
     data.check(model)?;
     check_len("q", q, model.nq())?;

@@ -97,8 +97,10 @@ impl<'m> PlantBatch<'m> {
 
     #[inline(always)]
     fn kinematics_lanes(&mut self) {
-        // Lengths are right by construction: the kinematics cannot fail.
-        let _ = dynamics::forward_kinematics_velocity(self.plant.model(), &mut self.data, &self.q, &self.qd);
+        // Lengths are right by construction (the checks of forward_kinematics_velocity).
+        let model = self.plant.model();
+        dynamics::kinematics::placements(model, &mut self.data, &self.q);
+        dynamics::kinematics::velocities(model, &mut self.data, &self.qd);
     }
 
     /// [`PlantBatch::kinematics_lanes`] compiled for AVX2 (one instruction per 4 lanes; no FMA,
