@@ -217,8 +217,8 @@ mod tests {
         let b = F64x4::from(xs);
         let f = |x: f64| ((x * 1.7 - 0.2) / (x + 3.0)).sqrt() + x.joint_sin_cos().0;
         let lanes = ((b * F64x4::c(1.7) - F64x4::c(0.2)) / (b + F64x4::c(3.0))).simd_sqrt() + b.joint_sin_cos().0;
-        for l in 0..LANES {
-            assert_eq!(lanes.0[l].to_bits(), f(xs[l]).to_bits(), "lane {l}");
+        for (l, x) in xs.iter().enumerate() {
+            assert_eq!(lanes.0[l].to_bits(), f(*x).to_bits(), "lane {l}");
         }
     }
 }

@@ -212,8 +212,8 @@ impl Elimination {
         for col in 0..n {
             r3.swap(col, self.pivot[col]);
             let p = r3[col];
-            for row in col + 1..n {
-                r3[row] -= self.f[col][row] * p;
+            for (r, f) in r3.iter_mut().zip(&self.f[col]).take(n).skip(col + 1) {
+                *r -= *f * p;
             }
         }
         let mut xs = [0.0f64; 3];
