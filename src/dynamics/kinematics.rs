@@ -88,7 +88,7 @@ fn rem_pio2(x: f64) -> (i64, f64, f64) {
 }
 
 /// (sin x, cos x), each within 1 ulp of the exact value (x in rad).
-#[inline]
+#[inline(always)]
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     let ax = x.abs();
     if ax <= std::f64::consts::FRAC_PI_4 {
