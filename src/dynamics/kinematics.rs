@@ -159,7 +159,7 @@ fn rotate_aligned(pr: &Matrix3<f64>, ax: usize, s: f64, c: f64) -> Matrix3<f64> 
 
 /// R_K v (rotation about coordinate axis K with sin s, cos c); Rᵀ v is the same with −s.
 #[inline(always)]
-fn rot_k<const K: usize>(s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
+pub(crate) fn rot_k<const K: usize>(s: f64, c: f64, v: &Vector3<f64>) -> Vector3<f64> {
     let (i, j) = ((K + 1) % 3, (K + 2) % 3);
     let mut o = *v;
     o[i] = c * v[i] - s * v[j];
@@ -197,7 +197,7 @@ fn rot_mat_k<const K: usize>(s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
 
 /// R_K M R_Kᵀ for a symmetric M (the result is symmetric).
 #[inline(always)]
-fn rot_sym_k<const K: usize>(s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
+pub(crate) fn rot_sym_k<const K: usize>(s: f64, c: f64, m: &Matrix3<f64>) -> Matrix3<f64> {
     let (i, j, k) = ((K + 1) % 3, (K + 2) % 3, K);
     let (mii, mjj, mij) = (m[(i, i)], m[(j, j)], m[(i, j)]);
     let (mik, mjk) = (m[(i, k)], m[(j, k)]);

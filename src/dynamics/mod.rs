@@ -359,6 +359,11 @@ pub struct Data {
     pub fext: Vec<Force>,
     /// CRBA: composite rigid-body inertia of the subtree of joint i, in joint frame i.
     pub ycrb: Vec<SpatialInertia>,
+    /// CRBA scratch: the force Ycrb_c S_c of the joint at position p of the model's joint order,
+    /// carried up its chain of ancestors.
+    pub(crate) fcrb: Vec<Force>,
+    /// CRBA scratch: subtree sizes and which forces need their linear parts (see crba.rs).
+    pub(crate) crba: Vec<crba::CrbaJoint>,
     /// ABA: articulated-body inertia of the subtree of joint i, in joint frame i.
     pub ia: Vec<ArticulatedInertia>,
     /// ABA: velocity-product acceleration c_i = v_i ×m (S_i qd_i), joint frame i.
@@ -400,6 +405,8 @@ impl Data {
             f: vec![Force::zero(); n],
             fext: vec![Force::zero(); n],
             ycrb: vec![SpatialInertia::zero(); n],
+            fcrb: vec![Force::zero(); n],
+            crba: vec![crba::CrbaJoint::default(); n],
             ia: vec![ArticulatedInertia::default(); n],
             c: vec![Motion::zero(); n],
             u_force: vec![Force::zero(); n],
