@@ -152,8 +152,10 @@ fn rem_pio2(x: f64) -> (i64, f64, f64) {
     (n, y0, y1)
 }
 
-/// (sin x, cos x), each within 1 ulp of the exact value (x in rad).
-#[inline]
+/// (sin x, cos x), each within 1 ulp of the exact value (x in rad). Always inlined: every
+/// kernel calls it once per joint, and as a call it made the caller spill and reload its live
+/// registers around it.
+#[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     let ax = x.abs();
     if ax <= std::f64::consts::FRAC_PI_4 {
