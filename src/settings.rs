@@ -29,6 +29,10 @@ pub fn check_range(key: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<()
     }
 }
 
+/// The environment variable that names a file the stage runner appends `subject\tstage\tseconds`
+/// to for every stage it executes (`pipeline bench run` sets it for its child run).
+pub const STAGE_TIMES_ENV: &str = "PROPEL_STAGE_TIMES";
+
 #[cfg(test)]
 mod tests {
     use super::*;

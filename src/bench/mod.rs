@@ -7,7 +7,7 @@
 //! * `bench run`: times a full `pipeline run` from scratch: the project of `--config` (the config
 //!   file and the raw files its trials name) copied into a scratch folder with empty derived/
 //!   and reports/, `pipeline run --quiet` there in a child process: wall time, the child's peak
-//!   RSS and, from the runner's stage-times hook ([`crate::stages::runner::STAGE_TIMES_ENV`]),
+//!   RSS and, from the runner's stage-times hook ([`crate::settings::STAGE_TIMES_ENV`]),
 //!   each stage's wall time summed over the subjects.
 //! * `bench measure`: the measurement stages on the sample's kind of data: one generated
 //!   subject (`pipeline synth`, 60 s at 120 Hz), its propulsion trial repeated end to end to
@@ -410,11 +410,15 @@ pub struct StageTotal {
 }
 
 /// Parses the runner's stage-times file (`subject\tstage\tseconds` lines, see
-/// [`crate::stages::runner`]) into per-stage totals, largest first (ties by name).
-pub fn stage_totals(text: &str) -> Result<Vec<StageTotal>, String> {
+/// the stage runner) read from `path` into per-stage totals, largest first (ties by
+/// name). Errors: a malformed line ([`BenchError::Format`], the line named).
+pub fn stage_totals(text: &str, path: &Path) -> Result<Vec<StageTotal>, BenchError> {
     let mut by: std::collections::BTreeMap<(String, bool), (f64, usize)> = Default::default();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let bad = || format!("line {}: expected subject<TAB>stage<TAB>seconds, got {line:?}", i + 1);
+        let bad = || BenchError::Format {
+            path: path.to_path_buf(),
+            message: format!("line {}: expected subject<TAB>stage<TAB>seconds, got {line:?}", i + 1),
+        };
         let mut f = line.split('\t');
         let (Some(scope), Some(stage), Some(secs), None) = (f.next(), f.next(), f.next(), f.next()) else {
             return Err(bad());
@@ -480,7 +484,7 @@ fn copy_project(cfg: &crate::config::Config, dir: &Path) -> Result<PathBuf, Benc
 /// derived/ and reports/, `repeats` times (each from scratch): wall time (median, min), the
 /// child's peak RSS (the largest) and each stage's wall time summed over the subjects (the
 /// median over the repeats), largest first with its share of all stage time. Stage times come
-/// from the runner's [`crate::stages::runner::STAGE_TIMES_ENV`] hook. Subjects run in parallel,
+/// from the runner's [`crate::settings::STAGE_TIMES_ENV`] hook. Subjects run in parallel,
 /// so the stage times add up to more than the wall time on more than one thread.
 pub fn bench_run(config: &Path, dir: &Path, repeats: usize) -> Result<String, BenchError> {
     let cfg = crate::config::Config::load(config)?;
@@ -502,12 +506,12 @@ pub fn bench_run(config: &Path, dir: &Path, repeats: usize) -> Result<String, Be
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&times)(e)),
             _ => {}
         }
-        let env = [(crate::stages::runner::STAGE_TIMES_ENV, times.as_os_str())];
+        let env = [(crate::settings::STAGE_TIMES_ENV, times.as_os_str())];
         let (wall, kb, _) = run_child_env(&cfg_copy, &["run", "--quiet"], &env)?;
         walls.push(wall);
         rss = rss.max(kb);
         let text = std::fs::read_to_string(&times).map_err(io(&times))?;
-        runs.push(stage_totals(&text).map_err(|message| BenchError::Format { path: times.clone(), message })?);
+        runs.push(stage_totals(&text, &times)?);
     }
     let totals = median_totals(&runs);
     let stage_sum: f64 = totals.iter().map(|t| t.seconds).sum();
@@ -669,15 +673,15 @@ mod tests {
     #[test]
     fn stage_times_are_summed_per_stage() {
         let text = "S01\tingest\t0.5\nS02\tingest\t0.25\nS01\tik\t2.0\n\ngroup\tgroup\t1.0\n";
-        let t = stage_totals(text).unwrap();
+        let t = stage_totals(text, Path::new("t.tsv")).unwrap();
         let row = |s: &str| t.iter().find(|x| x.stage == s).unwrap().clone();
         assert_eq!(t.iter().map(|x| x.stage.as_str()).collect::<Vec<_>>(), ["ik", "group", "ingest"]);
         assert_eq!(row("ingest"), StageTotal { stage: "ingest".into(), group: false, seconds: 0.75, count: 2 });
         assert!(row("group").group && row("group").count == 1);
-        let e = stage_totals("S01\tik\n").unwrap_err();
+        let e = stage_totals("S01\tik\n", Path::new("t.tsv")).unwrap_err().to_string();
         assert!(e.contains("line 1"), "{e}");
-        assert!(stage_totals("S01\tik\tfast\n").is_err());
-        let med = median_totals(&[t.clone(), stage_totals("S01\tik\t4.0\n").unwrap(), t]);
+        assert!(stage_totals("S01\tik\tfast\n", Path::new("t.tsv")).is_err());
+        let med = median_totals(&[t.clone(), stage_totals("S01\tik\t4.0\n", Path::new("t.tsv")).unwrap(), t]);
         assert_eq!(med[0].seconds, 2.0);
         assert_eq!(med.iter().find(|x| x.stage == "ingest").unwrap().seconds, 0.75);
     }

@@ -17,7 +17,7 @@ use super::{
     ArticulatedInertia, Data, DynamicsError, ExternalWrench, Force, Motion, accumulate_wrenches, check_len,
     check_wrenches,
 };
-use crate::model::Model;
+use crate::model::{JointKin, Model};
 use crate::real::{Real, v3};
 use nalgebra::Vector3;
 
@@ -51,18 +51,11 @@ pub fn aba<'d, T: Real>(
         // c = v ×m (S qd), S qd = (0, wq); v ×m (0, wq) uses v before or after adding S qd alike
         let c = Motion { lin: v.lin.cross(&wq), ang: v.ang.cross(&wq) };
         v.ang += wq;
-        let y = &k.body;
         data.li_mi[i] = x;
         data.sc[i] = sc;
         data.v[i] = v;
         data.c[i] = c;
-        if k.massless {
-            data.ia[i] = ArticulatedInertia::default();
-            data.f[i] = Force::zero();
-        } else {
-            data.ia[i] = ArticulatedInertia::from_rigid(y);
-            data.f[i] = v.cross_force(&y.mul_motion(&v));
-        }
+        (data.ia[i], data.f[i]) = rigid_terms(k, &v);
     }
     if !fext.is_empty() {
         for &i in &model.order {
@@ -97,16 +90,20 @@ pub fn aba_after_kinematics<'d, T: Real>(
         };
         data.c[i] = Motion { lin: vp.lin.cross(&wq), ang: vp.ang.cross(&wq) };
         let v = data.v[i];
-        let y = &k.body;
-        if k.massless {
-            data.ia[i] = ArticulatedInertia::default();
-            data.f[i] = Force::zero();
-        } else {
-            data.ia[i] = ArticulatedInertia::from_rigid(y);
-            data.f[i] = v.cross_force(&y.mul_motion(&v));
-        }
+        (data.ia[i], data.f[i]) = rigid_terms(k, &v);
     }
     passes_2_3(model, data, tau, fext)
+}
+
+/// Pass 1's terms of body i at velocity `v`: its rigid inertia as the start of the articulated
+/// one, and the bias force v ×f (I v) (zero for a massless body).
+#[inline(always)]
+fn rigid_terms<T: Real>(k: &JointKin, v: &Motion<T>) -> (ArticulatedInertia<T>, Force<T>) {
+    if k.massless {
+        (ArticulatedInertia::default(), Force::zero())
+    } else {
+        (ArticulatedInertia::from_rigid(&k.body), v.cross_force(&k.body.mul_motion(v)))
+    }
 }
 
 /// The external wrenches (needs `o_mi`), then ABA's passes 2 and 3 (see [`aba`]).

@@ -31,7 +31,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The environment variable naming the stage-times file (see the module docs).
-pub const STAGE_TIMES_ENV: &str = "PROPEL_STAGE_TIMES";
+pub use crate::settings::STAGE_TIMES_ENV;
 
 thread_local! {
     /// Per active [`StageTimer`] of this thread (innermost last): the inclusive seconds of the
